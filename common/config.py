@@ -147,3 +147,29 @@ class QuadrotorConfig(StrictModel):
     def thrust_max_mps2(self) -> float:
         """Largest mass-normalized collective thrust, m/s^2."""
         return self.thrust_to_weight * GRAVITY_MPS2
+
+
+class UGVConfig(StrictModel):
+    """Differential-drive UGV: geometry (used by the plant and by the odometry) and envelope."""
+
+    wheel_radius_m: float = Field(0.1, gt=0.0)
+    track_width_m: float = Field(0.5, gt=0.0)
+    encoder_ticks_per_rev: int = Field(2048, gt=0)
+    speed_max_m_s: float = Field(10.0, gt=0.0)
+    accel_max_m_s2: float = Field(3.0, gt=0.0)
+    yaw_rate_max_rad_s: float = Field(1.0, gt=0.0)
+    speed_time_constant_s: float = Field(0.3, gt=0.0, description="first-order speed response")
+    yaw_rate_time_constant_s: float = Field(0.2, gt=0.0, description="first-order yaw-rate response")
+
+
+class VehicleConfig(StrictModel):
+    """The robots: UAV airframe and envelope, camera, gimbal, UGV. ``configs/vehicle.yaml``."""
+
+    quadrotor: QuadrotorConfig = QuadrotorConfig()
+    camera: CameraConfig = CameraConfig()
+    gimbal: GimbalConfig = GimbalConfig()
+    ugv: UGVConfig = UGVConfig()
+
+
+def load_vehicle(path: str | Path = "vehicle.yaml") -> VehicleConfig:
+    return load_config(path, VehicleConfig)
