@@ -1,0 +1,38 @@
+# CoNi-PID: CoNi for flight plus an independent visual-servo PID on the gimbal acting on v_I
+# (theta_dot = -(kp e + ki int e + kd de/dt), e = atan(v_I / f_y) rad), anti-windup.
+# Tuning (by hand, issue 2): CoNi's tracking weights; kp set for a ~0.25 s closed-loop time
+# constant of the pitch error (well inside the 180 deg/s rate limit), small ki against a steady
+# lag on a circling target, kd with a 50 ms filter against measurement noise.
+method: coni-pid
+horizon: 20
+dt_s: 0.1
+gimbal: pid
+image_cost: false
+fov_constraint: false
+depth_constraint: false
+tilt_constraint: true
+Q:
+  position: [10.0, 10.0, 20.0]
+  velocity: [1.0, 1.0, 2.0]
+  tilt: 5.0
+  yaw: 0.0
+R:
+  thrust: 0.1
+  body_rate: [0.5, 0.5, 0.5]
+terminal_scale: 5.0
+pid:
+  kp: 4.0
+  ki: 0.5
+  kd: 0.05
+  integral_limit_rad_s: 0.5
+  derivative_filter_s: 0.05
+osqp:
+  eps_abs: 1.0e-3
+  eps_rel: 1.0e-3
+  max_iter: 200
+  check_termination: 5
+  warm_starting: true
+  polishing: false
+  adaptive_rho: true
+  adaptive_rho_interval: 25
+  rho: 0.1

@@ -1,0 +1,44 @@
+# COPA: gimbal in the MPC, image-centre cost, soft FOV + depth constraints (uav_agent/control/config.py).
+# Units: position 1/m^2, velocity s^2/m^2, tilt/yaw on quaternion components, image 1/px^2,
+# gimbal angle 1/rad^2; R: thrust s^4/m^2 (on T - g), rates s^2/rad^2.
+# Tuning (by hand, issue 2): started from CoNi-MPC-like tracking weights, then raised the image
+# weight until a 100 px offset costs about as much as 0.3 m of position error
+# (10 * 0.3^2 ~ 1e-4 * 100^2), checked in the pure-model closed loop (tests/control) and the
+# rotorpy closed loop; the optimisation of these numbers is the tuning issue's job.
+method: copa
+horizon: 20
+dt_s: 0.1
+gimbal: mpc
+image_cost: true
+fov_constraint: true
+depth_constraint: true
+tilt_constraint: true
+Q:
+  position: [10.0, 10.0, 20.0]
+  velocity: [1.0, 1.0, 2.0]
+  tilt: 5.0
+  yaw: 0.0
+  image: [1.0e-4, 1.0e-4]
+  gimbal_angle: 0.5
+R:
+  thrust: 0.1
+  body_rate: [0.5, 0.5, 0.5]
+  gimbal_rate: 0.2
+terminal_scale: 5.0
+soft:
+  fov_l1: 2.0
+  fov_quad: 1.0e-3
+  depth_l1: 200.0
+  depth_quad: 100.0
+  tilt_l1: 500.0
+  tilt_quad: 5000.0
+osqp:
+  eps_abs: 1.0e-3
+  eps_rel: 1.0e-3
+  max_iter: 200
+  check_termination: 5
+  warm_starting: true
+  polishing: false
+  adaptive_rho: true
+  adaptive_rho_interval: 25
+  rho: 0.1

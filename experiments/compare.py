@@ -1,0 +1,87 @@
+"""``copa experiment compare``: the four methods on shared randomized trials (paper, Sec. V-A1)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from common.config import load_vehicle
+from experiments import plots
+from experiments.paper import COMPARE, METHOD_LABELS
+from experiments.runner import run_parallel
+from experiments.summary import fmt, method_summary, write_json, write_rows_csv
+from experiments.trial import TrialJob, describe, run_job
+
+
+def build_jobs(args) -> list[TrialJob]:
+    from sim.scenario import load_scenario, random_trial_scenario
+
+    base = load_scenario(args.scenario)
+    if args.duration is not None:
+        base = base.model_copy(update={"duration_s": float(args.duration)})
+    jobs = []
+    for j in range(args.trials):
+        sc = random_trial_scenario(base, j, args.seed).model_dump()
+        for m in args.methods:
+            jobs.append(TrialJob(m, sc, j, args.vehicle, args.sim_config))
+    return jobs
+
+
+def run_compare(args) -> int:
+    methods = list(args.methods)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = build_jobs(args)
+    t0 = time.perf_counter()
+    rows = run_parallel(run_job, jobs, args.workers, f"compare ({args.trials} trials x {len(methods)} methods)", describe)
+    wall = time.perf_counter() - t0
+    summary = {"methods": {m: method_summary([r for r in rows if r["method"] == m]) for m in methods}}
+    summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario), "workers": args.workers, "wall_s": wall}
+    write_json(out / "summary.json", summary)
+    write_rows_csv(out / "trials.csv", rows)
+    cam = load_vehicle(args.vehicle).camera
+    plots.image_scatter({m: _uv(rows, m) for m in methods}, cam.u_max_px, cam.v_max_px, out / "image_scatter.png")
+    plots.rmse_distribution(rows, methods, out / "rmse_distribution.png")
+    plots.outcome_bars(summary["methods"], methods, out / "outcomes.png")
+    (out / "report.md").write_text(report(summary, methods, args))
+    print((out / "report.md").read_text())
+    print(f"wrote {out}/summary.json, trials.csv, image_scatter.png, rmse_distribution.png, outcomes.png, report.md")
+    return 0
+
+
+def _uv(rows, m):
+    import numpy as np
+
+    parts = [r["uv"] for r in rows if r["method"] == m and "uv" in r and len(r["uv"])]
+    return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+
+def report(summary: dict, methods: list[str], args) -> str:
+    cfg = summary["config"]
+    lines = [
+        "# Comparison under randomized UGV motion (circular relative tracking)",
+        "",
+        f"{cfg['trials']} shared trials (seed {cfg['seed']}, scenario `{cfg['scenario']}`), "
+        f"wall time {cfg['wall_s']:.0f} s with {cfg['workers']} workers. "
+        "Paper: Gazebo + PX4 SITL, 30 trials; here: RotorPy plant (see README).",
+        "",
+        "| method | successes | Out-of-FOV | Out-of-Range | RMSE (m) | visibility | median px | mean px | paper successes | paper median px |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for m in methods:
+        s = summary["methods"][m]
+        p = COMPARE.get(m, {})
+        lines.append(
+            f"| {METHOD_LABELS.get(m, m)} | {s['successes']}/{s['trials']} | {s['out_of_fov']} | {s['out_of_range']} | "
+            f"{fmt(s['rmse_mean_m'])} | {fmt(s['visibility_rate'], '.3f')} | {fmt(s['median_image_distance_px'], '.0f')} | "
+            f"{fmt(s['mean_image_distance_px'], '.0f')} | {p.get('successes', '---')}/30 | {fmt(p.get('median_image_distance_px'), '.0f')} |"
+        )
+    lines += [
+        "",
+        "RMSE excludes Out-of-Range trials (as the paper); image distances pool all visible frames.",
+        "Weights: `configs/mpc/*.yaml` (hand-tuned; see the comments there).",
+        "",
+        "Figures: `image_scatter.png`, `rmse_distribution.png`, `outcomes.png`.",
+        "",
+    ]
+    return "\n".join(lines)

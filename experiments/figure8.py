@@ -1,0 +1,110 @@
+"""``copa experiment figure8``: Standard/Eccentric Figure-8 x Small/Medium/Large x methods
+(paper, Sec. V-A2 and its table). The UGV motion is fixed; the relative trajectory's scale varies."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from experiments.paper import FIGURE8, METHOD_LABELS
+from experiments.runner import run_parallel
+from experiments.summary import fmt, write_json
+from experiments.trial import TrialJob, describe, run_job
+
+SHAPES = ("standard", "eccentric")
+SCALES = ("small", "medium", "large")
+
+
+def build_jobs(args) -> list[TrialJob]:
+    from sim.scenario import figure8_variant, load_scenario
+
+    base = load_scenario(args.scenario)
+    if args.duration is not None:
+        base = base.model_copy(update={"duration_s": float(args.duration)})
+    jobs = []
+    i = 0
+    for shape in SHAPES:
+        for scale in SCALES:
+            sc = figure8_variant(base, shape, scale).model_dump()
+            for m in args.methods:
+                jobs.append(TrialJob(m, sc, i, args.vehicle, args.sim_config, keep_uv=False, tag=f"{shape}/{scale}"))
+            i += 1
+    return jobs
+
+
+def cell(row: dict) -> dict:
+    shape, scale = row["tag"].split("/")
+    oor = row["outcome"] in ("out_of_range", "failed")
+    return {
+        "shape": shape,
+        "scale": scale,
+        "method": row["method"],
+        "out_of_range": oor,
+        "outcome": row["outcome"],
+        "rmse_m": None if oor else row["rmse_m"],
+        "visibility_rate": None if oor else row["visibility_rate"],
+        "mean_image_distance_px": None if oor else row["mean_image_distance_px"],
+        "std_image_distance_px": None if oor else row["std_image_distance_px"],
+    }
+
+
+def run_figure8(args) -> int:
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = build_jobs(args)
+    t0 = time.perf_counter()
+    rows = run_parallel(run_job, jobs, args.workers, f"figure-8 (6 cells x {len(args.methods)} methods)", describe)
+    summary = {"cells": [cell(r) for r in rows], "config": {"scenario": str(args.scenario), "wall_s": time.perf_counter() - t0}}
+    write_json(out / "summary.json", summary)
+    (out / "report.md").write_text(report(summary["cells"], list(args.methods)))
+    print((out / "report.md").read_text())
+    print(f"wrote {out}/summary.json, report.md")
+    return 0
+
+
+def report(cells: list[dict], methods: list[str]) -> str:
+    by = {(c["shape"], c["scale"], c["method"]): c for c in cells}
+    head = " | ".join(METHOD_LABELS.get(m, m) for m in methods)
+    lines = [
+        "# Figure-8 relative trajectories at three scales",
+        "",
+        "Each cell: ours (paper). '---' = Out-of-Range, as the paper.",
+        "",
+    ]
+    for title, key, spec, pidx in (
+        ("Tracking RMSE (m)", "rmse_m", ".2f", 0),
+        ("Visibility rate (%)", "visibility_rate", ".1f", 1),
+        ("Mean image distance (px) ± std", "mean_image_distance_px", ".1f", 2),
+    ):
+        lines += [f"## {title}", "", f"| shape | scale | {head} |", "|---|---|" + "---|" * len(methods)]
+        for shape in SHAPES:
+            for scale in SCALES:
+                vals = []
+                for m in methods:
+                    c = by.get((shape, scale, m))
+                    paper = FIGURE8.get((shape, scale), {}).get(m, "missing")
+                    ours = "n/a" if c is None else _cell_text(c, key, spec)
+                    theirs = "---" if paper is None else ("n/a" if paper == "missing" else _paper_text(paper, pidx, spec))
+                    vals.append(f"{ours} ({theirs})")
+                lines.append(f"| {shape} | {scale} | " + " | ".join(vals) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _cell_text(c: dict, key: str, spec: str) -> str:
+    if c["out_of_range"]:
+        return "---"
+    v = c[key]
+    if key == "visibility_rate":
+        v = None if v is None else 100.0 * v
+    text = fmt(v, spec)
+    if key == "mean_image_distance_px":
+        text += f"±{fmt(c['std_image_distance_px'], '.1f')}"
+    return text
+
+
+def _paper_text(p: tuple, idx: int, spec: str) -> str:
+    text = format(p[idx], spec)
+    if idx == 2:
+        text += f"±{p[3]:.1f}"
+    return text

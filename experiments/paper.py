@@ -1,0 +1,39 @@
+"""The paper's reported numbers, printed beside ours in the reports."""
+
+COMPARE = {
+    # 30 randomized trials, circular relative tracking (Fig. outcome breakdown, scatter medians).
+    "copa": {"successes": 30, "median_image_distance_px": 9.0},
+    "coni": {"successes": 2, "median_image_distance_px": 303.0},
+    "coni-poi": {"successes": 0, "median_image_distance_px": 303.0},
+    "coni-pid": {"successes": 27, "median_image_distance_px": 71.0},
+}
+
+# Table "Quantitative performance comparison": (rmse_m, visibility_%, mean_px, std_px); None = Out-of-Range.
+FIGURE8 = {
+    ("standard", "small"): {
+        "coni": (0.65, 97.1, 144.0, 85.2), "coni-poi": (1.07, 97.1, 143.7, 82.4),
+        "coni-pid": (0.34, 99.1, 63.1, 66.5), "copa": (0.33, 100.0, 29.9, 31.8),
+    },
+    ("standard", "medium"): {
+        "coni": (0.65, 83.0, 209.8, 124.5), "coni-poi": (1.12, 92.0, 199.8, 116.5),
+        "coni-pid": (0.38, 97.9, 63.0, 64.7), "copa": (0.37, 100.0, 27.3, 26.6),
+    },
+    ("standard", "large"): {
+        "coni": None, "coni-poi": (1.23, 72.1, 268.3, 153.1),
+        "coni-pid": (0.39, 97.5, 64.4, 61.1), "copa": (0.39, 100.0, 31.4, 36.4),
+    },
+    ("eccentric", "small"): {
+        "coni": (0.66, 98.6, 125.6, 70.7), "coni-poi": (1.08, 98.2, 126.1, 71.9),
+        "coni-pid": (0.36, 97.6, 81.0, 71.8), "copa": (0.35, 100.0, 25.4, 23.9),
+    },
+    ("eccentric", "medium"): {
+        "coni": None, "coni-poi": (1.11, 94.4, 187.1, 101.7),
+        "coni-pid": None, "copa": (0.46, 100.0, 32.8, 34.7),
+    },
+    ("eccentric", "large"): {
+        "coni": None, "coni-poi": (1.22, 80.3, 257.7, 135.9),
+        "coni-pid": None, "copa": (0.37, 100.0, 27.0, 33.3),
+    },
+}
+
+METHOD_LABELS = {"copa": "COPA", "coni": "CoNi", "coni-poi": "CoNi-POI", "coni-pid": "CoNi-PID"}

@@ -1,0 +1,61 @@
+"""One (method, scenario) trial as a picklable job, run in a worker process."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SERIES_FOR_PLOTS = ("t", "p_rel", "p_ref", "u_I", "v_I", "visible", "theta", "cmd_omega", "omega_B", "ugv_v_x", "ugv_a_x", "ugv_omega_z")
+
+
+@dataclass(frozen=True)
+class TrialJob:
+    method: str
+    scenario: dict  # sim.scenario.Scenario.model_dump()
+    trial: int
+    vehicle_path: str = "vehicle.yaml"
+    sim_path: str = "sim.yaml"
+    keep_uv: bool = True  # image coordinates of the visible frames, for the scatter plot
+    keep_series: bool = False  # the time series needed by plots.trial_overview
+    tag: str = ""  # free label carried into the row (e.g. figure-8 cell)
+
+
+def run_job(job: TrialJob) -> dict:
+    """Run the trial; return a flat row of metrics (+ 'uv' (N, 2) float32, + 'series')."""
+    from common.config import load_vehicle
+    from sim.closed_loop import run_trial
+    from sim.config import load_sim_config
+    from sim.scenario import Scenario
+    from uav_agent.control.controllers import make_controller
+
+    vehicle = load_vehicle(job.vehicle_path)
+    sim_cfg = load_sim_config(job.sim_path)
+    scenario = Scenario.model_validate(job.scenario)
+    result = run_trial(scenario, lambda ref: make_controller(job.method, ref, vehicle), vehicle, sim_cfg, record=True)
+    m = result.metrics
+    row = {
+        "trial": job.trial,
+        "method": job.method,
+        "tag": job.tag,
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        **m.as_dict(),
+        "controller_ms_p50": result.timing.get("controller_ms_p50", float("nan")),
+        "controller_ms_p99": result.timing.get("controller_ms_p99", float("nan")),
+        "plant_ms_mean": result.timing.get("plant_ms_mean", float("nan")),
+        "wall_s": result.timing.get("wall_s", float("nan")),
+        "status_counts": dict(result.status_counts),
+        "error": result.error,
+    }
+    s = result.series
+    if job.keep_uv and s:
+        vis = s["visible"].astype(bool)
+        row["uv"] = np.stack([s["u_I"][vis], s["v_I"][vis]], axis=1).astype(np.float32)
+    if job.keep_series and s:
+        row["series"] = {k: s[k] for k in SERIES_FOR_PLOTS if k in s}
+    return row
+
+
+def describe(job: TrialJob, row: dict) -> str:
+    return f"{job.method} #{job.trial}: {row['outcome']} rmse {row['rmse_m']:.2f} m, vis {row['visibility_rate']:.2f}"

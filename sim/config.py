@@ -1,0 +1,170 @@
+"""Simulator configuration (``configs/sim.yaml``): rates, UAV plant parameters and integrator,
+gimbal servo, sensor noise and latency, UGV-motion messages, wheel-encoder noise, trial limits.
+
+Every constant of ``sim/`` lives here; the robots' geometry and envelope live in
+``common.config.VehicleConfig`` (``configs/vehicle.yaml``). Units are in the field names; angles
+are in degrees at this edge (``*_deg``) and converted by properties.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from common.config import StrictModel, load_config
+
+
+class RatesConfig(StrictModel):
+    """Loop rates. The physics step must divide the controller period."""
+
+    controller_hz: float = Field(100.0, gt=0.0, description="controller calls per simulated second")
+    ugv_motion_hz: float = Field(50.0, gt=0.0, description="UGV (v_x, a_x, omega_z) messages")
+    physics_dt_s: float = Field(0.01, gt=0.0, description="plant step (UGV, gimbal, quadrotor call)")
+
+    @model_validator(mode="after")
+    def _check_divides(self) -> "RatesConfig":
+        n = self.controller_period_s / self.physics_dt_s
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            raise ValueError("physics_dt_s must divide the controller period 1/controller_hz")
+        return self
+
+    @property
+    def controller_period_s(self) -> float:
+        return 1.0 / self.controller_hz
+
+    @property
+    def physics_substeps(self) -> int:
+        return int(round(self.controller_period_s / self.physics_dt_s))
+
+
+class IntegratorConfig(StrictModel):
+    """How the rotorpy multirotor ODE is integrated over one physics step.
+
+    ``rk4``: fixed-step classical RK4 with ``substeps`` steps per physics step over
+    ``sim.quadrotor.RotorpyDerivative`` (rotorpy's ``_s_dot_fn`` restated in scalar code, checked
+    equal to it in the tests); ``rk4_rotorpy``: the same over rotorpy's own ``_s_dot_fn`` (slow);
+    ``solve_ivp``: rotorpy's own ``Multirotor.step`` (scipy ``solve_ivp`` with ``method``,
+    ``rtol``, ``atol``; rotorpy's default is RK45 with scipy's default tolerances 1e-3 / 1e-6).
+    Measured cost and accuracy of each: ``sim/quadrotor.py``'s docstring.
+    """
+
+    kind: Literal["rk4", "rk4_rotorpy", "solve_ivp"] = "rk4"
+    substeps: int = Field(2, ge=1, description="RK4 steps per physics step")
+    rate_loop_per_substep: bool = Field(
+        True, description="re-evaluate rotorpy's body-rate loop at each RK4 substep (rk4 kinds only)"
+    )
+    method: Literal["RK45", "RK23", "DOP853", "LSODA", "Radau", "BDF"] = "RK45"
+    rtol: float = Field(1e-3, gt=0.0)
+    atol: float = Field(1e-6, gt=0.0)
+
+
+class QuadrotorPlantConfig(StrictModel):
+    """rotorpy ``Multirotor`` parameters for the paper's 2 kg, thrust-to-weight 2.5 quadrotor.
+
+    Mass and thrust-to-weight come from ``VehicleConfig.quadrotor``; the maximum rotor speed is
+    derived from them and ``k_eta`` (so that 4 k_eta w_max^2 = T/W * m g). Values are scaled from
+    rotorpy's Hummingbird (0.5 kg, 0.17 m arms) to a 0.25 m-arm, 2 kg frame (inertia ~ m d^2).
+    """
+
+    arm_length_m: float = Field(0.25, gt=0.0, description="CoM to rotor hub, X configuration")
+    inertia_kg_m2: tuple[float, float, float] = Field((0.030, 0.030, 0.055), description="Ixx, Iyy, Izz")
+    k_eta_N_per_rad2_s2: float = Field(2.0e-5, gt=0.0, description="rotor thrust coefficient")
+    k_m_Nm_per_rad2_s2: float = Field(4.9e-7, gt=0.0, description="rotor yaw-moment coefficient")
+    k_d_kg_per_rad: float = Field(1.0e-4, ge=0.0, description="rotor (H-force) drag")
+    k_z_kg_per_rad: float = Field(1.5e-4, ge=0.0, description="induced inflow")
+    k_h_kg_per_m: float = Field(1.0e-3, ge=0.0, description="translational lift")
+    c_drag_N_per_m2_s2: tuple[float, float, float] = Field(
+        (1.1e-2, 1.1e-2, 2.2e-2), description="parasitic drag c_Dx, c_Dy, c_Dz (body axes)"
+    )
+    motor_time_constant_s: float = Field(0.02, gt=0.0, description="rotorpy tau_m")
+    rate_gain_per_s: float = Field(25.0, gt=0.0, description="rotorpy k_w: body-rate P gain of cmd_ctbr")
+    aero: bool = Field(True, description="rotorpy aerodynamic wrenches (drag, rotor drag, lift)")
+    integrator: IntegratorConfig = IntegratorConfig()
+
+
+class GimbalServoConfig(StrictModel):
+    """Pitch servo dynamics; range and rate limits come from ``VehicleConfig.gimbal``."""
+
+    time_constant_s: float = Field(0.03, gt=0.0, description="first-order lag of the angle rate")
+
+
+class MeasurementNoiseConfig(StrictModel):
+    """What the controller receives: white Gaussian noise (1 sigma) and a pure delay per channel.
+
+    Defaults are close to the paper's 3.4 cm pose RMSE (0.02 m per axis -> ~3.5 cm 3-D).
+    Latencies are rounded to whole controller periods.
+    """
+
+    position_sigma_m: float = Field(0.02, ge=0.0, description="per axis, p_B_in_N")
+    velocity_sigma_m_s: float = Field(0.05, ge=0.0, description="per axis, v_B_in_N")
+    attitude_sigma_deg: float = Field(0.3, ge=0.0, description="per axis, small rotation on q_N_B")
+    image_sigma_px: float = Field(1.0, ge=0.0, description="per axis, u_I and v_I")
+    gimbal_sigma_deg: float = Field(0.2, ge=0.0, description="gimbal angle reading")
+    pose_latency_s: float = Field(0.02, ge=0.0, description="p, v, q of the relative state")
+    image_latency_s: float = Field(0.02, ge=0.0, description="u_I, v_I and the visibility flag")
+    gimbal_latency_s: float = Field(0.0, ge=0.0, description="gimbal angle reading")
+
+    @property
+    def attitude_sigma_rad(self) -> float:
+        return math.radians(self.attitude_sigma_deg)
+
+    @property
+    def gimbal_sigma_rad(self) -> float:
+        return math.radians(self.gimbal_sigma_deg)
+
+
+class UGVMotionNoiseConfig(StrictModel):
+    """UGV (v_x, a_x, omega_z) messages as the controller receives them."""
+
+    v_x_sigma_m_s: float = Field(0.02, ge=0.0)
+    a_x_sigma_m_s2: float = Field(0.1, ge=0.0)
+    omega_z_sigma_rad_s: float = Field(0.01, ge=0.0)
+    latency_s: float = Field(0.02, ge=0.0, description="delivery delay, rounded to controller periods")
+    history_s: float = Field(1.0, gt=0.0, description="length of Observation.ugv_history")
+
+
+class EncoderNoiseConfig(StrictModel):
+    """Wheel encoders: per-read tick jitter (non-accumulating) and wheel slip (accumulating)."""
+
+    tick_jitter_sigma: float = Field(0.5, ge=0.0, description="ticks, 1 sigma, added at each read")
+    slip_sigma: float = Field(0.002, ge=0.0, description="relative error of each wheel-angle increment")
+
+
+class TrialLimitsConfig(StrictModel):
+    """When a trial ends early."""
+
+    out_of_range_m: float = Field(5.0, gt=0.0, description="horizontal UAV-UGV distance")
+    min_height_m: float = Field(0.0, description="UAV below this world height: crashed")
+
+
+class SimConfig(StrictModel):
+    """``configs/sim.yaml``."""
+
+    rates: RatesConfig = RatesConfig()
+    quadrotor: QuadrotorPlantConfig = QuadrotorPlantConfig()
+    gimbal: GimbalServoConfig = GimbalServoConfig()
+    measurement: MeasurementNoiseConfig = MeasurementNoiseConfig()
+    ugv_motion: UGVMotionNoiseConfig = UGVMotionNoiseConfig()
+    encoders: EncoderNoiseConfig = EncoderNoiseConfig()
+    limits: TrialLimitsConfig = TrialLimitsConfig()
+
+    def noiseless(self) -> "SimConfig":
+        """A copy with every noise sigma and latency set to zero (truth in, truth out)."""
+        zero = lambda m: m.model_copy(update={k: 0.0 for k in type(m).model_fields})  # noqa: E731
+        return self.model_copy(
+            update={
+                "measurement": zero(self.measurement),
+                "ugv_motion": self.ugv_motion.model_copy(
+                    update={"v_x_sigma_m_s": 0.0, "a_x_sigma_m_s2": 0.0, "omega_z_sigma_rad_s": 0.0, "latency_s": 0.0}
+                ),
+                "encoders": zero(self.encoders),
+            }
+        )
+
+
+def load_sim_config(path: str | Path = "sim.yaml") -> SimConfig:
+    """Load and validate ``configs/sim.yaml`` (or another file); errors name the field."""
+    return load_config(path, SimConfig)

@@ -1,0 +1,191 @@
+"""From world truth to what a controller receives.
+
+``relative_truth`` is the pure transform of the world truth (UAV in W, UGV in W, gimbal angle) into
+the model's relative state in N (``common.model`` layout, quaternions **wxyz**):
+
+    p_B_in_N = R_N_W (p_B_in_W - p_N_in_W)
+    v_B_in_N = R_N_W (v_B_in_W - v_N_in_W) - Omega_N x p_B_in_N      (rate of p_B_in_N seen in N)
+    q_N_B    = q_W_N^-1 (x) q_W_B                                      (sign chosen with w >= 0)
+    ^C p_N   = common.model.target_in_camera_np(x),  (u_I, v_I) its pinhole projection (px)
+
+It is also what the model-vs-plant test compares the model against.
+
+``Sensors`` is the measurement model: white Gaussian noise and a pure delay (whole controller
+periods) per channel (pose p, v, q; image u_I, v_I and the visibility flag; gimbal angle), the
+visibility test of ``common.camera.Camera`` (depth >= z_min and inside the image), the image
+coordinates holding the last seen values while the target is not visible, and the UGV-motion
+messages (v_x, a_x, omega_z) sampled with noise at 50 Hz, delivered after a latency and kept as a
+short history. Noise is drawn in a fixed order every call, so two runs with the same seed see the
+same noise whatever the controller does.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from common.camera import Camera
+from common.config import VehicleConfig
+from common.interfaces import Observation, UGVMotion
+from common.model import IX_P, IX_Q, IX_THETA, IX_UI, IX_V, IX_VI, NX, ModelParams, target_in_camera_np
+from common.rotations import quat_conj, quat_from_axis_angle, quat_from_yaw, quat_mul, rot_z
+from sim.config import SimConfig
+from sim.ugv import UGVState
+
+
+@dataclass(frozen=True)
+class RelativeTruth:
+    """x (13,): relative state in the ``common.model`` layout with (u_I, v_I) the projection of the
+    pose (NaN when the target is not in front of the camera); p_N_in_C (3,) m; visible per
+    ``Camera.is_visible``; horizontal_distance_m between UAV and UGV."""
+
+    x: np.ndarray
+    p_N_in_C: np.ndarray
+    visible: bool
+    horizontal_distance_m: float
+
+
+def relative_state(
+    p_B_in_W: np.ndarray,
+    v_B_in_W: np.ndarray,
+    q_W_B: np.ndarray,
+    ugv: UGVState,
+    gimbal_angle_rad: float,
+    params: ModelParams,
+) -> tuple[np.ndarray, np.ndarray]:
+    """World truth -> (x (13,), p_N_in_C (3,)). p, v in m, m/s (W); q_W_B wxyz; angle rad."""
+    R_N_W = rot_z(ugv.yaw_rad).T
+    p = R_N_W @ (np.asarray(p_B_in_W, dtype=float) - ugv.p_N_in_W)
+    w = ugv.omega_z  # Omega_N x p with Omega_N = [0, 0, w]
+    v = R_N_W @ (np.asarray(v_B_in_W, dtype=float) - ugv.v_N_in_W) - np.array([-w * p[1], w * p[0], 0.0])
+    q = quat_mul(quat_conj(quat_from_yaw(ugv.yaw_rad)), np.asarray(q_W_B, dtype=float))
+    q = q / np.linalg.norm(q)
+    if q[0] < 0.0:
+        q = -q
+    x = np.zeros(NX)
+    x[IX_P], x[IX_V], x[IX_Q], x[IX_THETA] = p, v, q, gimbal_angle_rad
+    p_C = target_in_camera_np(x, params)
+    if p_C[2] > 1e-9:
+        x[IX_UI] = params.fx_px * p_C[0] / p_C[2]
+        x[IX_VI] = params.fy_px * p_C[1] / p_C[2]
+    else:
+        x[IX_UI] = x[IX_VI] = math.nan
+    return x, p_C
+
+
+def relative_truth(
+    p_B_in_W: np.ndarray,
+    v_B_in_W: np.ndarray,
+    q_W_B: np.ndarray,
+    ugv: UGVState,
+    gimbal_angle_rad: float,
+    params: ModelParams,
+    camera: Camera,
+) -> RelativeTruth:
+    """``relative_state`` plus the visibility flag and the horizontal UAV-UGV distance (m)."""
+    x, p_C = relative_state(p_B_in_W, v_B_in_W, q_W_B, ugv, gimbal_angle_rad, params)
+    d = float(math.hypot(p_B_in_W[0] - ugv.p_N_in_W[0], p_B_in_W[1] - ugv.p_N_in_W[1]))
+    return RelativeTruth(x=x, p_N_in_C=p_C, visible=bool(camera.is_visible(p_C)), horizontal_distance_m=d)
+
+
+def _delay_steps(latency_s: float, period_s: float) -> int:
+    return int(round(latency_s / period_s))
+
+
+class _DelayLine:
+    """A pure delay of ``steps`` pushes; before it fills, the oldest value is returned."""
+
+    def __init__(self, steps: int):
+        self._buf: deque = deque(maxlen=steps + 1)
+
+    def push(self, value):
+        self._buf.append(value)
+        return self._buf[0]
+
+
+class Sensors:
+    """The measurement model. Call ``sample_ugv(state)`` at the UGV-motion rate and
+    ``observe(t_s, truth)`` once per controller period (in that order within a period)."""
+
+    def __init__(self, vehicle: VehicleConfig, cfg: SimConfig, rng: np.random.Generator):
+        self.cfg = cfg
+        self.rng = rng
+        m = cfg.measurement
+        period = cfg.rates.controller_period_s
+        self._pose = _DelayLine(_delay_steps(m.pose_latency_s, period))
+        self._image = _DelayLine(_delay_steps(m.image_latency_s, period))
+        self._gimbal = _DelayLine(_delay_steps(m.gimbal_latency_s, period))
+        self._last_uv = np.zeros(2)
+        self._seen = False
+        um = cfg.ugv_motion
+        self._ugv_pending: deque[tuple[float, UGVMotion]] = deque()
+        self._ugv_history: deque[UGVMotion] = deque()
+        self._ugv_latency_s = _delay_steps(um.latency_s, period) * period
+        self._eps = 1e-9
+
+    # ------------------------------------------------------------------ UGV motion messages
+
+    def sample_ugv(self, state: UGVState) -> UGVMotion:
+        """Take a noisy (v_x, a_x, omega_z) sample stamped state.t_s; delivered after the latency.
+        The first sample is delivered at once (a message received before the trial started)."""
+        um = self.cfg.ugv_motion
+        n = self.rng.standard_normal(3)
+        msg = UGVMotion(
+            stamp_s=state.t_s,
+            v_x=state.v_x + um.v_x_sigma_m_s * n[0],
+            a_x=state.a_x + um.a_x_sigma_m_s2 * n[1],
+            omega_z=state.omega_z + um.omega_z_sigma_rad_s * n[2],
+        )
+        if not self._ugv_history and not self._ugv_pending:
+            self._ugv_history.append(msg)
+        else:
+            self._ugv_pending.append((state.t_s + self._ugv_latency_s, msg))
+        return msg
+
+    def ugv_history(self, t_s: float) -> tuple[UGVMotion, ...]:
+        """Messages delivered by t_s within the last ``history_s``, oldest first (the latest is
+        always kept)."""
+        while self._ugv_pending and self._ugv_pending[0][0] <= t_s + self._eps:
+            self._ugv_history.append(self._ugv_pending.popleft()[1])
+        horizon = t_s - self.cfg.ugv_motion.history_s
+        while len(self._ugv_history) > 1 and self._ugv_history[0].stamp_s < horizon - self._eps:
+            self._ugv_history.popleft()
+        return tuple(self._ugv_history)
+
+    # ------------------------------------------------------------------ relative state
+
+    def measure(self, truth: RelativeTruth) -> tuple[np.ndarray, np.ndarray, float, bool]:
+        """A noisy, undelayed sample: (p, v, q wxyz), (u_I, v_I), theta, visible."""
+        m = self.cfg.measurement
+        n = self.rng.standard_normal(12)
+        x = truth.x
+        p = x[IX_P] + m.position_sigma_m * n[0:3]
+        v = x[IX_V] + m.velocity_sigma_m_s * n[3:6]
+        dtheta = m.attitude_sigma_rad * n[6:9]
+        ang = float(np.linalg.norm(dtheta))
+        q = x[IX_Q] if ang == 0.0 else quat_mul(x[IX_Q], quat_from_axis_angle(dtheta, ang))
+        if q[0] < 0.0:
+            q = -q
+        uv = np.array([x[IX_UI], x[IX_VI]]) + m.image_sigma_px * n[9:11]
+        theta = x[IX_THETA] + m.gimbal_sigma_rad * n[11]
+        return np.concatenate([p, v, q]), uv, float(theta), truth.visible
+
+    def observe(self, t_s: float, truth: RelativeTruth) -> Observation:
+        """The Observation at t_s from the truth at t_s: each channel delayed by its latency."""
+        pose_now, uv_now, theta_now, vis_now = self.measure(truth)
+        pose = self._pose.push(pose_now)
+        uv, visible = self._image.push((uv_now, vis_now))
+        theta = self._gimbal.push(theta_now)
+        if visible and np.all(np.isfinite(uv)):
+            self._last_uv = uv
+            self._seen = True
+        else:
+            visible = False
+        x = np.zeros(NX)
+        x[:10] = pose
+        x[IX_UI], x[IX_VI] = self._last_uv
+        x[IX_THETA] = theta
+        return Observation(t_s=t_s, x_rel=x, target_visible=bool(visible), ugv_history=self.ugv_history(t_s))
