@@ -106,7 +106,7 @@ def trial_overview(series: dict, u_max_px: float, v_max_px: float, path: Path, t
     ax[0, 0].set_aspect("equal")
     ax[0, 0].set_xlabel("x_N (m)")
     ax[0, 0].set_ylabel("y_N (m)")
-    ax[0, 0].legend(fontsize=8)
+    ax[0, 0].legend(fontsize=8, loc="lower left", framealpha=0.6)
     ax[0, 0].set_title("relative trajectory")
     vis = series["visible"].astype(bool)
     ax[0, 1].scatter(series["u_I"][vis], series["v_I"][vis], s=2, c=t[vis], cmap="viridis")

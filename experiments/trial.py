@@ -32,7 +32,7 @@ def run_job(job: TrialJob) -> dict:
     vehicle = load_vehicle(job.vehicle_path)
     sim_cfg = load_sim_config(job.sim_path)
     scenario = Scenario.model_validate(job.scenario)
-    result = run_trial(scenario, lambda ref: make_controller(job.method, ref, vehicle), vehicle, sim_cfg, record=True)
+    result = run_trial(scenario, lambda ref: make_controller(job.method, ref, vehicle), vehicle, sim_cfg, record=job.keep_series)
     m = result.metrics
     row = {
         "trial": job.trial,

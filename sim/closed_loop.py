@@ -45,15 +45,16 @@ ControllerFactory = Callable[[Reference], Controller]
 class TrialResult:
     """What a trial produced.
 
-    series (record=True; K samples, one per controller period, the last one the state the trial
-    ended in): ``t`` (K,) s; ``p_rel``, ``v_rel`` (K, 3) truth of B in N; ``q_rel`` (K, 4) wxyz;
+    series (K samples, one per controller period, the last one the state the trial ended in).
+    Always: ``t`` (K,) s; ``p_rel``, ``v_rel`` (K, 3) truth of B in N; ``q_rel`` (K, 4) wxyz;
     ``p_ref``, ``v_ref`` (K, 3); ``u_I``, ``v_I`` (K,) truth projection (px); ``visible`` (K,);
-    ``theta`` (K,) gimbal angle; ``x_meas`` (K, 13) what the controller saw; ``meas_visible`` (K,);
+    ``theta`` (K,) gimbal angle; ``speed``, ``accel``, ``horizontal_distance`` (K,).
+    With record=True also: ``x_meas`` (K, 13) what the controller saw; ``meas_visible`` (K,);
     ``cmd_thrust`` (K,) m/s^2, ``cmd_omega`` (K, 3) rad/s, ``cmd_gimbal_rate`` (K,) rad/s (the
     command issued at that sample, NaN on the last); ``omega_B`` (K, 3) actual body rates;
-    ``p_uav_W``, ``v_uav_W`` (K, 3); ``speed`` (K,), ``accel`` (K,) m/s^2 (|dv/dt| in W over the
-    preceding period); ``p_ugv_W`` (K, 3); ``ugv_yaw``, ``ugv_v_x``, ``ugv_a_x``, ``ugv_omega_z``
-    (K,); ``horizontal_distance`` (K,); ``encoder_ticks`` (M, 3) [stamp_s, left, right].
+    ``p_uav_W``, ``v_uav_W`` (K, 3); ``p_ugv_W`` (K, 3); ``ugv_yaw``, ``ugv_v_x``, ``ugv_a_x``,
+    ``ugv_omega_z`` (K,); ``encoder_ticks`` (M, 3) [stamp_s, left, right]. ``speed`` is |v| and
+    ``accel`` |dv/dt| over the preceding period, UAV in W (m/s, m/s^2).
     timing: controller_ms_p50/p99/max, plant_ms_mean/p50 (plants + sensors per period), wall_s.
     """
 
@@ -87,8 +88,11 @@ def run_trial(
     vehicle: VehicleConfig,
     sim_cfg: SimConfig,
     record: bool = True,
+    progress: Callable[[float], None] | None = None,
 ) -> TrialResult:
-    """Run one trial; see the module docstring. ``record=False`` keeps only the metrics."""
+    """Run one trial; see the module docstring. ``record=False`` keeps only the series the metrics
+    use (see TrialResult) and skips the rest of the recording. ``progress(t_s)``, if given, is
+    called once per controller period with the simulated time (for progress bars)."""
     wall0 = time.perf_counter()
     reference = scenario.build_reference()
     ctrl = _as_controller(controller_factory_or_controller, reference)
@@ -156,6 +160,8 @@ def run_trial(
     k = 0
     for k in range(K):
         t = t_arr[k]
+        if progress is not None:
+            progress(float(t))
         qs = quad.state
         us = ugv.state
         if not (qs.is_finite() and math.isfinite(gimbal.angle_rad)):
@@ -230,11 +236,10 @@ def run_trial(
         accel_m_s2=S["accel"][:n],
         horizontal_distance_m=S["horizontal_distance"][:n],
     )
-    series: dict[str, np.ndarray] = {}
+    series = {name: arr[:n] for name, arr in S.items()}
+    series["t"] = t_arr[:n]
+    series["p_ref"], series["v_ref"] = p_ref_all[:n], v_ref_all[:n]
     if record:
-        series = {name: arr[:n] for name, arr in S.items()}
-        series["t"] = t_arr[:n]
-        series["p_ref"], series["v_ref"] = p_ref_all[:n], v_ref_all[:n]
         series["encoder_ticks"] = np.array(ticks, dtype=float).reshape(-1, 3)
 
     def _pct(a: list[float], q: float) -> float:

@@ -10,21 +10,32 @@ rotorpy quaternions are **xyzw**; this module's public API uses **wxyz** (``q_W_
 Input: mass-normalized collective thrust T (m/s^2) along +z_B and body rates Omega_B (3,) rad/s,
 saturated like a flight controller's envelope: each rate to +-body_rate_max, T to [0, T_max].
 
-Integrators (``SimConfig.quadrotor.integrator``), measured on this 2-core machine for one 10 ms
-control step (``python -m sim.quadrotor`` reproduces the numbers; hover +-2 m/s^2 thrust, rates
-up to 1 rad/s, random inputs held 0.1 s, 2 s, accuracy = final-state error vs RK45 at
-rtol 1e-9 / atol 1e-12):
+Integrators (``SimConfig.quadrotor.integrator``), measured on this shared 2-core machine for one
+10 ms control step (``python -m sim.quadrotor`` reproduces them): 2 s of random inputs (hover
++-2 m/s^2, rates within +-1 rad/s, held 0.1 s), 3 seeds, rate loop held per 10 ms step as in
+rotorpy's ``step``; error = worst final-state error against solve_ivp RK45 at rtol 1e-9 / atol 1e-12:
 
-    ==================================  ===========  ===================================
-    integrator                          ms / step    error after 2 s (pos m / vel m/s / att deg)
-    ==================================  ===========  ===================================
-    solve_ivp RK45 (rotorpy default)    see below    see below
-    solve_ivp RK23 rtol 1e-3            see below    see below
-    rk4, 1 substep (default)            see below    see below
-    rk4, 2 substeps                     see below    see below
-    ==================================  ===========  ===================================
+    ===================================  =========  ======================================
+    integrator                           ms / step  error after 2 s: pos m, vel m/s, att deg
+    ===================================  =========  ======================================
+    solve_ivp RK45 (rotorpy default)     0.9-1.4    2.3e-4, 2.3e-4, 7.6e-4
+    solve_ivp RK23                       0.9-1.3    1.8e-3, 1.7e-3, 4.6e-3
+    rk4 over rotorpy's _s_dot_fn, 1 sub  0.37       2.1e-3, 2.2e-3, 8.9e-3
+    rk4 over RotorpyDerivative, 1 sub    0.07       2.1e-3, 2.2e-3, 8.9e-3
+    rk4 over RotorpyDerivative, 2 subs   0.10       1.1e-4, 1.2e-4, 5.0e-4   (default)
+    ===================================  =========  ======================================
 
-Rate loop (k_w = 40 /s, tau_m = 0.02 s, rate loop evaluated at the physics rate): see below.
+rotorpy's ``_s_dot_fn`` costs ~110 us per call here (scipy Rotation, dict packing, einsum), so any
+integrator over it misses the 0.3 ms budget; ``RotorpyDerivative`` restates the same equations
+in scalar code (~8 us, equal to ``_s_dot_fn`` to 1e-12 relative, checked in the tests). The
+default (RK4, 2 x 5 ms substeps) is 10x cheaper than rotorpy's default and 2x more accurate.
+The default also re-evaluates rotorpy's rate loop (``get_cmd_motor_speeds``) at each substep
+(200 Hz), as a flight controller's inner loop runs faster than the 100 Hz command rate.
+
+Body-rate loop (k_w = 25 /s, tau_m = 0.02 s, 200 Hz), 0.5 rad/s roll-rate step at hover: 63 % at
+0.049 s, overshoot 5 %, steady state 0.494 rad/s (1.2 % P-loop droop against the rotor-drag
+damping moment). k_w = 40 gives 0.035 s with 15 % overshoot; 20 gives 0.058 s.
+Whole closed-loop step with a trivial controller (plants + truth + sensors + recording): ~0.2 ms.
 """
 
 from __future__ import annotations
@@ -222,7 +233,7 @@ class QuadrotorPlant:
 class RotorpyDerivative:
     """rotorpy's ``Multirotor._s_dot_fn`` restated with scalar arithmetic (13x faster: ~8 us
     instead of ~110 us per call here). Same state layout, same equations, same constants read
-    from the ``Multirotor`` instance; ``tests/sim/test_quadrotor.py`` checks it against
+    from the ``Multirotor`` instance; ``tests/sim/test_quadrotor_plant.py`` checks it against
     ``_s_dot_fn`` on random states to 1e-12 relative. Ground contact is not modelled (the
     simulator runs rotorpy with ``enable_ground=False``).
 

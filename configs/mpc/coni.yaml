@@ -28,5 +28,5 @@ osqp:
   warm_starting: true
   polishing: false
   adaptive_rho: true
-  adaptive_rho_interval: 25
+  adaptive_rho_interval: 10
   rho: 0.1

@@ -3,8 +3,11 @@
 # gimbal angle 1/rad^2; R: thrust s^4/m^2 (on T - g), rates s^2/rad^2.
 # Tuning (by hand, issue 2): started from CoNi-MPC-like tracking weights, then raised the image
 # weight until a 100 px offset costs about as much as 0.3 m of position error
-# (10 * 0.3^2 ~ 1e-4 * 100^2), checked in the pure-model closed loop (tests/control) and the
-# rotorpy closed loop; the optimisation of these numbers is the tuning issue's job.
+# (10 * 0.3^2 ~ 1e-4 * 100^2); then lowered the gimbal-angle weight (0.5 -> 0.01: with 0.5 the
+# camera lagged the target by ~17 px on a 1.5 m circle) and the yaw-rate / gimbal-rate weights,
+# comparing RMSE and median image distance in a pure-model closed loop with a moving UGV
+# (ZOH, v_x up to 10 m/s): 0.044 m RMSE, 3.6 px median. The rotorpy closed loop and the
+# optimisation of these numbers (Optuna) are the tuning issue's job.
 method: copa
 horizon: 20
 dt_s: 0.1
@@ -19,11 +22,11 @@ Q:
   tilt: 5.0
   yaw: 0.0
   image: [1.0e-4, 1.0e-4]
-  gimbal_angle: 0.5
+  gimbal_angle: 0.01
 R:
   thrust: 0.1
-  body_rate: [0.5, 0.5, 0.5]
-  gimbal_rate: 0.2
+  body_rate: [0.5, 0.5, 0.2]
+  gimbal_rate: 0.1
 terminal_scale: 5.0
 soft:
   fov_l1: 2.0
@@ -40,5 +43,5 @@ osqp:
   warm_starting: true
   polishing: false
   adaptive_rho: true
-  adaptive_rho_interval: 25
+  adaptive_rho_interval: 10
   rho: 0.1

@@ -89,11 +89,13 @@ class OSQPSettings(StrictModel):
     warm_starting: bool = True
     polishing: bool = False
     adaptive_rho: bool = True
-    adaptive_rho_interval: int = Field(25, ge=0, description="0: OSQP's automatic choice")
+    adaptive_rho_interval: int = Field(10, ge=0, description="0: OSQP's automatic choice")
     rho: float = Field(0.1, gt=0.0)
     sigma: float = Field(1e-6, gt=0.0)
     alpha: float = Field(1.6, gt=0.0, lt=2.0)
-    scaling: int = Field(10, ge=0)
+    scaling: int = Field(
+        15, ge=0, description="Ruiz iterations of the MPC's fixed scaling, computed once at start-up "
+        "(OSQP itself runs with scaling=0: its own scaling is redone on every matrix update)")
     verbose: bool = False
 
 

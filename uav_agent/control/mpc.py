@@ -31,10 +31,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import osqp
+from osqp.interface import SolverStatus
 import scipy.sparse as sp
 
 from common.config import GRAVITY_MPS2, VehicleConfig
-from common.model import IU_T, IX_Q, IX_THETA, IX_UI, IX_VI, NU, NX, ModelParams
+from common.model import (
+    IX_Q, IX_THETA, IX_UI, IX_VI, NU, NX, ActivePerceptionModel, ModelParams, consistent_image_state,
+)
 from uav_agent.control.codegen import NW_STAGE, Linearization, get_linearization
 from uav_agent.control.config import MPCConfig
 
@@ -42,9 +45,9 @@ STATUS_OK = "ok"
 STATUS_FALLBACK_SHIFT = "fallback_shift"
 STATUS_FALLBACK_HOVER = "fallback_hover"
 
-_OSQP_SOLVED = 1
-_OSQP_SOLVED_INACCURATE = 2
-_OSQP_MAX_ITER = -2
+_OSQP_SOLVED = int(SolverStatus.OSQP_SOLVED)
+_OSQP_SOLVED_INACCURATE = int(SolverStatus.OSQP_SOLVED_INACCURATE)
+_OSQP_MAX_ITER = int(SolverStatus.OSQP_MAX_ITER_REACHED)
 
 IX_QX, IX_QY = IX_Q.start + 1, IX_Q.start + 2
 
@@ -165,6 +168,7 @@ class MPCSolver:
         if cfg.codegen and not self.lin.compiled:
             warnings.warn("MPC runs without compiled linearization", RuntimeWarning)
         self.u_hover = np.array([GRAVITY_MPS2, 0.0, 0.0, 0.0, 0.0])
+        self._F = ActivePerceptionModel(self.params, self.dt).F  # cold-start rollout only
         self._build_qp()
         self.reset()
 
@@ -275,6 +279,7 @@ class MPCSolver:
         self._u = np.zeros(m)
         ulo = np.array([b.thrust_min, -b.rate_max, -b.rate_max, -b.rate_max, -b.theta_dot_max])
         uhi = np.array([b.thrust_max, b.rate_max, b.rate_max, b.rate_max, b.theta_dot_max])
+        self._u_lo, self._u_hi = ulo, uhi
         self._l[r_u:r_u + NU * H] = np.tile(ulo, H)
         self._u[r_u:r_u + NU * H] = np.tile(uhi, H)
         self._l[r_th:r_th + H] = b.theta_min
@@ -288,8 +293,6 @@ class MPCSolver:
 
         # ---- cost
         self._set_cost_arrays()
-        self._q = np.zeros(n)
-        self._q[oS:] = np.tile(self._slack_l1, H)
         self._uref = np.tile(self.u_hover, H)
 
         # decoupling of the image states (rows IX_UI, IX_VI of A, B, c)
@@ -304,7 +307,34 @@ class MPCSolver:
         self._zblocks, self._rblocks = zb, rb
         self._shift_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
-        self._A_csc = sp.csc_matrix((self._Ax.copy(), self._A_indices, self._A_indptr), shape=(m, n))
+        # ---- fixed scaling (computed once, OSQP runs with scaling=0): z = D z_s, rows times E,
+        # cost times c. OSQP's own Ruiz scaling is re-run on every matrix update (~2/3 of the
+        # update cost here); a fixed equilibration of a nominal linearization does as well.
+        self._E_entry_rows = np.asarray(self._A_indices)
+        self._col_of_entry = np.repeat(np.arange(n), np.diff(self._A_indptr))
+        self._compute_scaling(self.cfg.osqp.scaling)
+        DE = self._D[self._col_of_entry] * self._E[self._A_indices]
+        self._DE_entry = DE
+        self._Axs = self._Ax * DE
+        self._fac_A = -DE[self._dest_A]
+        self._fac_B = -DE[self._dest_B]
+        self._fac_J = DE[self._dest_J]
+        if not self.uses_image_states:
+            dA = self._dest_A[:, self._A_img_mask]
+            self._dest_A_img = dA
+            self._A_img_vals_s = -np.broadcast_to(self._A_img_vals, dA.shape) * DE[dA]
+            self._dest_B_img = self._dest_B[:, self._B_img_mask]
+        inf = osqp.OSQP().constant("OSQP_INFTY")
+        self._inf = inf
+        E = self._E
+        self._l_step = np.where(np.isfinite(self._l), self._l * E, -inf)
+        self._u_step = np.where(np.isfinite(self._u), self._u * E, inf)
+        self._depth_rows = self.r_soft + rows_per_stage * np.arange(H) + (self._depth_row or 0)
+        self._E_x0 = E[r_x0:r_x0 + NX]
+        self._E_dyn = E[r_dyn:r_dyn + NX * H]
+        self._E_depth = E[self._depth_rows]
+        self._y_to_s = self._c / E  # y_s = y * c / E
+        self._set_q_scaled()
         self._P_csc = self._P_matrix()
         self._setup_osqp()
 
@@ -334,10 +364,72 @@ class MPCSolver:
         self._slack_l1 = np.array(s_l1)
         self._slack_q = np.array(s_q)
 
+    def _set_q_scaled(self) -> None:
+        H, cD = self.H, self._c * self._D
+        self._q_x_fac = -2.0 * self._Qdiag_all.ravel() * cD[self.oX:self.oU]
+        self._qs = np.zeros(self.nz)
+        self._qs[self.oU:self.oS] = -2.0 * np.tile(self._Rd, H) * self._uref * cD[self.oU:self.oS]
+        self._qs[self.oS:] = np.tile(self._slack_l1, H) * cD[self.oS:]
+
+    def _nominal_values(self) -> np.ndarray:
+        """Constraint values of a representative linearization (hover 2 m above and 1 m beside
+        the target, camera pitched towards it), used only to compute the fixed scaling."""
+        H, L = self.H, self.lin.layout
+        x = np.zeros(NX)
+        x[0:3] = [-1.0, 0.5, 2.0]
+        x[IX_Q.start] = 1.0
+        x[IX_THETA] = 0.0 if self.bounds.theta_max == self.bounds.theta_min else 0.4
+        x = consistent_image_state(x, self.params)
+        w = self.lin.inputs()
+        w[:, :NX] = x
+        w[:, NX:NX + NU] = self.u_hover
+        w[:, NX + NU:NX + NU + 6] = 0.0
+        w[:, NX + NU + 6:NW_STAGE] = x
+        out = self.lin.evaluate()
+        Ax = self._Ax.copy()
+        Ax[self._dest_A] = -out[:, L.o_A]
+        Ax[self._dest_B] = -out[:, L.o_B]
+        if self._dest_J.size:
+            Ax[self._dest_J] = out[:, L.o_J]
+        return Ax
+
+    def _compute_scaling(self, iterations: int = 15) -> None:
+        """Ruiz equilibration of the KKT matrix [P A'; A 0] (as OSQP does) on a nominal
+        linearization, starting from the image states in focal-length units, plus cost scaling."""
+        n, m = self.nz, self.m
+        D = np.ones(n)
+        for k in range(self.H + 1):
+            D[self.oX + NX * k + IX_UI] = self.params.fx_px
+            D[self.oX + NX * k + IX_VI] = self.params.fy_px
+        E = np.ones(m)
+        c = 1.0
+        Ax = np.abs(self._nominal_values())
+        Pd = np.abs(2.0 * np.concatenate([self._Qdiag_all.ravel(), np.tile(self._Rd, self.H),
+                                          np.tile(self._slack_q, self.H)]))
+        rows, cols = self._A_indices, self._col_of_entry
+        for _ in range(iterations):
+            As = Ax * D[cols] * E[rows]
+            col_norm = np.maximum(c * Pd * D * D, 0.0)
+            np.maximum.at(col_norm, cols, As)
+            row_norm = np.zeros(m)
+            np.maximum.at(row_norm, rows, As)
+            col_norm = np.where(col_norm < 1e-4, 1.0, col_norm)
+            row_norm = np.where(row_norm < 1e-4, 1.0, row_norm)
+            D = D * np.clip(1.0 / np.sqrt(col_norm), 1e-4, 1e4)
+            E = E * np.clip(1.0 / np.sqrt(row_norm), 1e-4, 1e4)
+            # cost scaling as OSQP: 1 / max(mean column norm of P, |q|_inf) at a typical q
+            p_cols = c * Pd * D * D
+            mean_p = float(np.mean(p_cols)) if p_cols.size else 1.0
+            q_typ = np.abs(2.0 * np.concatenate([self._Qdiag_all.ravel() * 2.0, np.tile(self._Rd * self.u_hover, self.H),
+                                                 np.tile(self._slack_l1, self.H)])) * D * c
+            gamma = max(mean_p, float(q_typ.max()), 1e-4)
+            c = c * float(np.clip(1.0 / gamma, 1e-4, 1e4))
+        self._D, self._E, self._c = D, E, c
+
     def _P_diag(self) -> np.ndarray:
         # OSQP's cost is 1/2 z'Pz + q'z: P = 2 diag(weights)
         return 2.0 * np.concatenate([self._Qdiag_all.ravel(), np.tile(self._Rd, self.H),
-                                     np.tile(self._slack_q, self.H)])
+                                     np.tile(self._slack_q, self.H)]) * self._c * self._D ** 2
 
     def _P_matrix(self) -> sp.csc_matrix:
         n = self.nz
@@ -350,15 +442,16 @@ class MPCSolver:
             eps_abs=s.eps_abs, eps_rel=s.eps_rel, eps_prim_inf=s.eps_prim_inf, eps_dual_inf=s.eps_dual_inf,
             max_iter=s.max_iter, check_termination=s.check_termination, warm_starting=s.warm_starting,
             polishing=s.polishing, adaptive_rho=s.adaptive_rho, adaptive_rho_interval=s.adaptive_rho_interval,
-            rho=s.rho, sigma=s.sigma, alpha=s.alpha, scaling=s.scaling, verbose=s.verbose,
+            rho=s.rho, sigma=s.sigma, alpha=s.alpha, verbose=s.verbose,
         )
         # placeholder values for the varying entries (pattern only matters)
-        Ax0 = self._Ax.copy()
+        Ax0 = self._Axs.copy()
         Ax0[self._dest_A] = 1.0
         Ax0[self._dest_B] = 1.0
         Ax0[self._dest_J] = 1.0
         A0 = sp.csc_matrix((Ax0, self._A_indices, self._A_indptr), shape=(self.m, self.nz))
-        self._osqp.setup(self._P_csc, self._q.copy(), A0, self._l.copy(), self._u.copy(), **settings)
+        settings["scaling"] = 0  # our fixed scaling instead, see _compute_scaling
+        self._osqp.setup(self._P_csc, self._qs.copy(), A0, self._l_step.copy(), self._u_step.copy(), **settings)
         self._osqp_inf = self._osqp.constant("OSQP_INFTY")
         self._solver = self._osqp._solver  # direct handle: skips the wrapper's per-call dict building
 
@@ -389,7 +482,7 @@ class MPCSolver:
         self.cfg = cfg
         self._set_cost_arrays()
         self._P_csc.data[:] = self._P_diag()
-        self._q[self.oS:] = np.tile(self._slack_l1, self.H)
+        self._set_q_scaled()
         self._osqp.update(Px=self._P_csc.data.copy())
 
     def _shift_maps(self, j: int) -> tuple[np.ndarray, np.ndarray]:
@@ -408,11 +501,22 @@ class MPCSolver:
         i1 = self._shift_maps(j + 1)[which]
         return (1.0 - a) * v[i0] + a * v[i1]
 
-    def initial_guess(self, x0: np.ndarray) -> np.ndarray:
-        """Cold-start primal guess: x0 held over the horizon, hover controls, zero slacks."""
+    def initial_guess(self, x0: np.ndarray, psi: np.ndarray | None = None) -> np.ndarray:
+        """Cold-start primal guess: hover controls rolled out through the RK4 model from x0
+        (a dynamically consistent trajectory, so the first QP has no defects), zero slacks.
+        Falls back to x0 held if the rollout is not finite."""
+        H = self.H
         z = np.zeros(self.nz)
-        z[self.oX:self.oU] = np.tile(x0, self.H + 1)
         z[self.oU:self.oS] = self._uref
+        X = np.tile(x0, (H + 1, 1))
+        if psi is not None:
+            for k in range(H):
+                X[k + 1] = np.asarray(self._F(X[k], self.u_hover, psi[k])).ravel()
+            if not np.isfinite(X).all():
+                X = np.tile(x0, (H + 1, 1))
+        if not self.uses_image_states:
+            X[:, IX_UI] = X[:, IX_VI] = 0.0
+        z[self.oX:self.oU] = X.ravel()
         return z
 
     def solve(self, x0: np.ndarray, x_ref: np.ndarray, psi: np.ndarray,
@@ -433,7 +537,7 @@ class MPCSolver:
                              f"psi {psi.shape} ({H}, 6)")
         t0 = time.perf_counter()
         if self._z_prev is None:
-            z_ws = self.initial_guess(x0)
+            z_ws = self.initial_guess(x0, psi if np.isfinite(psi).all() and np.isfinite(x0).all() else None)
             y_ws = np.zeros(self.m)
             n_iter = self.cfg.init_iterations
             cold = True
@@ -448,19 +552,26 @@ class MPCSolver:
             x0 = x0.copy()
             x0[IX_UI] = x0[IX_VI] = 0.0
         z_ws[self.oX:self.oX + NX] = x0
+        # cost vector (scaled): only the state-reference part changes
+        self._qs[self.oX:self.oU] = self._q_x_fac * x_ref.ravel()
 
-        # cost vector (reference part)
-        q = self._q
-        q[self.oX:self.oU] = -2.0 * (self._Qdiag_all * x_ref).ravel()
-        q[self.oU:self.oS] = -2.0 * np.tile(self._Rd, H) * self._uref
-
-        t_lin = t_qp = t_ext = 0.0
-        status, iters, osqp_status = STATUS_OK, 0, "not run"
+        t_lin = time.perf_counter() - t0
+        t_qp = t_ext = 0.0
+        iters, osqp_status = 0, "not run"
         z = y = None
-        ok = bool(np.all(np.isfinite(x0)) and np.all(np.isfinite(x_ref)) and np.all(np.isfinite(psi)))
-        if cold:
-            self._osqp.update_settings(max_iter=max(self.cfg.cold_max_iter, self.cfg.osqp.max_iter))
+        ok = bool(np.isfinite(x0).all() and np.isfinite(x_ref).all() and np.isfinite(psi).all())
+        solver = self._solver
+        D = self._D
+        so = self.cfg.osqp
         for it in range(n_iter if ok else 0):
+            if cold:
+                # cold start: loose tolerances for the first SQP iterations, the configured ones
+                # for the last; a generous iteration cap, and the last iterate is accepted
+                loose = it < n_iter - 1
+                self._osqp.update_settings(
+                    max_iter=max(self.cfg.cold_max_iter, so.max_iter),
+                    eps_abs=max(so.eps_abs, 1e-2) if loose else so.eps_abs,
+                    eps_rel=max(so.eps_rel, 1e-2) if loose else so.eps_rel)
             ta = time.perf_counter()
             lin_ok = self._linearize(z_ws, x0, psi)
             tb = time.perf_counter()
@@ -468,10 +579,9 @@ class MPCSolver:
             if not lin_ok:
                 ok, osqp_status = False, "non-finite linearization"
                 break
-            solver = self._solver
-            solver.update_data_vec(q=q, l=self._l_step, u=self._u_step)
-            solver.update_data_mat(P_x=None, P_i=None, A_x=self._Ax, A_i=None)
-            solver.warm_start(z_ws, y_ws)
+            solver.update_data_vec(q=self._qs, l=self._l_step, u=self._u_step)
+            solver.update_data_mat(P_x=None, P_i=None, A_x=self._Axs, A_i=None)
+            solver.warm_start(z_ws / D, y_ws * self._y_to_s)
             solver.solve()
             info = solver.info
             st = info.status_val
@@ -479,11 +589,12 @@ class MPCSolver:
             osqp_status = info.status
             tc = time.perf_counter()
             t_qp += tc - tb
-            good = st in (_OSQP_SOLVED, _OSQP_SOLVED_INACCURATE) or (st == _OSQP_MAX_ITER and self.cfg.accept_max_iter)
+            good = st == _OSQP_SOLVED or st == _OSQP_SOLVED_INACCURATE or (
+                st == _OSQP_MAX_ITER and (self.cfg.accept_max_iter or cold))
             if good:
-                z = np.array(solver.solution.x)
-                y = np.array(solver.solution.y)
-                good = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(y)))
+                z = solver.solution.x * D
+                y = solver.solution.y / self._y_to_s
+                good = bool(np.isfinite(z).all() and np.isfinite(y).all())
             if not good:
                 ok = False
                 break
@@ -491,13 +602,14 @@ class MPCSolver:
             t_ext += time.perf_counter() - tc
 
         if cold:
-            self._osqp.update_settings(max_iter=self.cfg.osqp.max_iter)
+            self._osqp.update_settings(max_iter=so.max_iter, eps_abs=so.eps_abs, eps_rel=so.eps_rel)
         te = time.perf_counter()
         if ok and z is not None:
             self._z_prev, self._y_prev = z, y
             self._n_fail = 0
             X = z[self.oX:self.oU].reshape(H + 1, NX)
-            U = z[self.oU:self.oS].reshape(H, NU)
+            # the input box is hard: remove OSQP's eps-level violations (ADMM is only eps-feasible)
+            U = np.clip(z[self.oU:self.oS].reshape(H, NU), self._u_lo, self._u_hi)
             S = z[self.oS:].reshape(H, self.ns)
             sol = MPCSolution(X.copy(), U.copy(), STATUS_OK, osqp_status, iters,
                               float(S.max()) if S.size else 0.0, slacks=S.copy())
@@ -516,44 +628,40 @@ class MPCSolver:
     # ------------------------------------------------------------------ internals
 
     def _linearize(self, z_ws: np.ndarray, x0: np.ndarray, psi: np.ndarray) -> bool:
+        """Evaluate the stage linearization at the warm start and write the QP's varying values
+        (scaled A entries, x0 / dynamics / depth bounds) in place. False if non-finite."""
         H = self.H
         X = z_ws[self.oX:self.oU].reshape(H + 1, NX)
-        U = z_ws[self.oU:self.oS].reshape(H, NU)
         w = self.lin.inputs()
         w[:, :NX] = X[:H]
         w[0, :NX] = x0
-        w[:, NX:NX + NU] = U
+        w[:, NX:NX + NU] = z_ws[self.oU:self.oS].reshape(H, NU)
         w[:, NX + NU:NX + NU + 6] = psi
         w[:, NX + NU + 6:NW_STAGE] = X[1:]
         out = self.lin.evaluate()
+        if not np.isfinite(out).all():
+            return False
         L = self.lin.layout
-        Anz = out[:, L.o_A]
-        Bnz = out[:, L.o_B]
+        Axs = self._Axs
+        Axs[self._dest_A] = out[:, L.o_A] * self._fac_A
+        Axs[self._dest_B] = out[:, L.o_B] * self._fac_B
+        l, u = self._l_step, self._u_step
+        l[self.r_x0:self.r_x0 + NX] = x0 * self._E_x0
+        u[self.r_x0:self.r_x0 + NX] = l[self.r_x0:self.r_x0 + NX]
         c = out[:, L.o_c]
         if not self.uses_image_states:
-            Anz = Anz.copy(); Bnz = Bnz.copy(); c = c.copy()
-            Anz[:, self._A_img_mask] = self._A_img_vals
-            Bnz[:, self._B_img_mask] = 0.0
+            Axs[self._dest_A_img] = self._A_img_vals_s
+            Axs[self._dest_B_img] = 0.0
+            c = c.copy()
             c[:, IX_UI] = 0.0
             c[:, IX_VI] = 0.0
-        Ax = self._Ax
-        Ax[self._dest_A] = -Anz
-        Ax[self._dest_B] = -Bnz
-        l = self._l.copy()
-        u = self._u.copy()
-        l[self.r_x0:self.r_x0 + NX] = x0
-        u[self.r_x0:self.r_x0 + NX] = x0
-        cf = c.ravel()
-        l[self.r_dyn:self.r_dyn + NX * H] = cf
-        u[self.r_dyn:self.r_dyn + NX * H] = cf
+        seg = slice(self.r_dyn, self.r_dyn + NX * H)
+        l[seg] = c.ravel() * self._E_dyn
+        u[seg] = l[seg]
         if self._depth_row is not None:
-            Ax[self._dest_J] = out[:, L.o_J]
-            idx = self.r_soft + self._rows_per_stage * np.arange(H) + self._depth_row
-            l[idx] = self._depth_lb_base - out[:, L.o_d]
-        np.clip(l, -self._osqp_inf, self._osqp_inf, out=l)
-        np.clip(u, -self._osqp_inf, self._osqp_inf, out=u)
-        self._l_step, self._u_step = l, u
-        return bool(np.all(np.isfinite(Ax)) and np.all(np.isfinite(cf)) and np.all(np.isfinite(l)))
+            Axs[self._dest_J] = out[:, L.o_J] * self._fac_J
+            l[self._depth_rows] = (self._depth_lb_base - out[:, L.o_d]) * self._E_depth
+        return True
 
     def _fallback(self, x0: np.ndarray, osqp_status: str, iters: int, elapsed_s: float | None) -> MPCSolution:
         H = self.H
@@ -564,7 +672,7 @@ class MPCSolver:
             y = self._shifted(self._y_prev, 1, min(shift, float(H)))
             self._z_prev, self._y_prev = z, y
             X = z[self.oX:self.oU].reshape(H + 1, NX).copy()
-            U = z[self.oU:self.oS].reshape(H, NU).copy()
+            U = np.clip(z[self.oU:self.oS].reshape(H, NU), self._u_lo, self._u_hi)
             return MPCSolution(X, U, STATUS_FALLBACK_SHIFT, osqp_status, iters, float("nan"))
         # hover: level-thrust, zero rates, gimbal still; next call is a cold start
         self._z_prev = self._y_prev = None

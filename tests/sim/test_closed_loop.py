@@ -1,0 +1,100 @@
+import numpy as np
+import pytest
+
+from common.config import parse_config
+from common.interfaces import Command
+from sim.closed_loop import run_trial
+from sim.metrics import ExitStatus, Outcome
+from sim.scenario import Scenario
+
+
+class HoverController:
+    """The trivial controller that defines the contract: hover thrust, zero rates, gimbal still."""
+
+    name = "hover"
+
+    def __init__(self, thrust_mps2: float = 9.81):
+        self.thrust = thrust_mps2
+        self.calls = 0
+        self.reset_at = None
+
+    def reset(self, t_s: float) -> None:
+        self.reset_at = t_s
+
+    def step(self, obs) -> Command:
+        self.calls += 1
+        assert obs.x_rel.shape == (13,)
+        return Command(self.thrust, np.zeros(3), 0.0, status="ok")
+
+
+def scenario(duration=2.0, speed=0.0, yaw_rate=0.0, reference=None, **initial):
+    return parse_config(
+        {
+            "name": "test",
+            "duration_s": duration,
+            "seed": 5,
+            "ugv_motion": {"kind": "scripted", "commands": [{"t_s": 0.0, "speed_m_s": speed, "yaw_rate_rad_s": yaw_rate}]},
+            "reference": reference or {"kind": "circle", "radius_m": 1.0, "rate_rad_s": 0.0, "height_m": 2.0},
+            "initial": initial,
+        },
+        Scenario,
+    )
+
+
+def test_hover_controller_stays_near_its_start(vehicle, sim_cfg):
+    ctrl = HoverController()
+    seen = []
+    r = run_trial(scenario(), lambda ref: (seen.append(ref), ctrl)[1], vehicle, sim_cfg)
+    assert r.exit_status is ExitStatus.COMPLETED and r.metrics.outcome is Outcome.SUCCESS
+    assert ctrl.reset_at == 0.0 and ctrl.calls == 200 and r.status_counts == {"ok": 200}
+    assert len(seen) == 1 and np.allclose(seen[0].sample(0.0)[0], [[1.0, 0.0, 2.0]])
+    s = r.series
+    assert s["t"].shape == (201,) and s["p_rel"].shape == (201, 3) and s["x_meas"].shape == (201, 13)
+    assert np.max(np.linalg.norm(s["p_rel"] - [1.0, 0.0, 2.0], axis=1)) < 0.02
+    assert r.metrics.rmse_m < 0.02 and r.metrics.visibility_rate == 1.0
+    assert r.metrics.max_speed_m_s < 0.05
+    assert np.all(s["visible"]) and np.allclose(s["ugv_v_x"], 0.0)
+    # the controller saw noisy truth, close to it
+    assert np.max(np.abs(s["x_meas"][:-1, :3] - s["p_rel"][:-1])) < 0.15
+    assert r.timing["controller_ms_p50"] >= 0 and r.timing["plant_ms_mean"] > 0
+    assert s["encoder_ticks"].shape == (100, 3)
+
+
+def test_same_seed_same_trial(vehicle, sim_cfg):
+    a = run_trial(scenario(1.0), HoverController(), vehicle, sim_cfg)
+    b = run_trial(scenario(1.0), HoverController(), vehicle, sim_cfg)
+    assert np.array_equal(a.series["x_meas"], b.series["x_meas"], equal_nan=True)
+
+
+def test_ugv_driving_away_ends_out_of_range(vehicle, sim_cfg):
+    r = run_trial(scenario(10.0, speed=5.0), HoverController(), vehicle, sim_cfg, record=False)
+    assert r.exit_status is ExitStatus.OUT_OF_RANGE and r.metrics.outcome is Outcome.OUT_OF_RANGE
+    assert r.metrics.duration_s < 5.0
+    assert "x_meas" not in r.series and r.series["u_I"].shape == r.series["t"].shape
+    assert r.metrics.max_horizontal_distance_m > sim_cfg.limits.out_of_range_m
+
+
+def test_falling_ends_crashed(vehicle, sim_cfg):
+    r = run_trial(scenario(3.0), HoverController(thrust_mps2=0.0), vehicle, sim_cfg)
+    assert r.exit_status is ExitStatus.CRASHED and r.metrics.outcome is Outcome.FAILED
+
+
+class Raising(HoverController):
+    def step(self, obs):
+        if obs.t_s > 0.5:
+            raise RuntimeError("boom")
+        return super().step(obs)
+
+
+class NaNs(HoverController):
+    def step(self, obs):
+        return Command(float("nan"), np.full(3, np.nan), float("nan"), status="bad")
+
+
+def test_controller_failures_are_contained(vehicle, sim_cfg):
+    r = run_trial(scenario(), Raising(), vehicle, sim_cfg)
+    assert r.exit_status is ExitStatus.CONTROLLER_ERROR and "boom" in r.error
+    assert r.metrics.duration_s == pytest.approx(0.51)
+    r = run_trial(scenario(0.5), NaNs(), vehicle, sim_cfg)
+    assert r.exit_status is ExitStatus.COMPLETED  # the plants hold hover on a non-finite command
+    assert r.status_counts == {"bad+nonfinite": 50}
