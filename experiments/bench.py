@@ -57,7 +57,7 @@ def bench_closed_loop(steps: int, vehicle_path: str, sim_path: str) -> tuple[dic
     from sim.closed_loop import run_trial
     from sim.config import load_sim_config
     from sim.scenario import load_scenario
-    from uav_agent.control.controllers import make_controller
+    from experiments.trial import controller_factory
 
     vehicle = load_vehicle(vehicle_path)
     sim_cfg = load_sim_config(sim_path)
@@ -66,7 +66,7 @@ def bench_closed_loop(steps: int, vehicle_path: str, sim_path: str) -> tuple[dic
     holder = {}
 
     def factory(ref):
-        holder["rec"] = _TimingRecorder(make_controller("copa", ref, vehicle, record=True))
+        holder["rec"] = _TimingRecorder(controller_factory("copa", vehicle, record=True)(ref))
         return holder["rec"]
 
     t0 = time.perf_counter()

@@ -24,6 +24,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=default_workers(), help="parallel trial processes (default: all cores)")
     p.add_argument("--vehicle", default="vehicle.yaml", help="vehicle config (default: configs/vehicle.yaml)")
     p.add_argument("--sim-config", default="sim.yaml", help="simulator config (default: configs/sim.yaml)")
+    p.add_argument("--predictor", choices=("zoh", "tcn"), default="zoh", help="target-motion predictor (paper's comparison: zoh)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

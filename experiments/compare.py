@@ -23,7 +23,7 @@ def build_jobs(args) -> list[TrialJob]:
     for j in range(args.trials):
         sc = random_trial_scenario(base, j, args.seed).model_dump()
         for m in args.methods:
-            jobs.append(TrialJob(m, sc, j, args.vehicle, args.sim_config))
+            jobs.append(TrialJob(m, sc, j, args.vehicle, args.sim_config, predictor=args.predictor))
     return jobs
 
 

@@ -16,7 +16,7 @@ def run_demo(args) -> int:
     from sim.closed_loop import run_trial
     from sim.config import load_sim_config
     from sim.scenario import load_scenario
-    from uav_agent.control.controllers import make_controller
+    from experiments.trial import controller_factory
 
     console = Console()
     vehicle = load_vehicle(args.vehicle)
@@ -31,7 +31,7 @@ def run_demo(args) -> int:
 
     with sim_progress(f"{args.method} on {scenario.name}", scenario.duration_s) as on_step:
         result = run_trial(
-            scenario, lambda ref: make_controller(args.method, ref, vehicle), vehicle, sim_cfg, record=True, progress=on_step
+            scenario, controller_factory(args.method, vehicle, args.predictor), vehicle, sim_cfg, record=True, progress=on_step
         )
     m = result.metrics
     table = Table(title=f"{args.method} on '{scenario.name}' ({m.duration_s:.1f} s simulated)")

@@ -19,6 +19,22 @@ class TrialJob:
     keep_uv: bool = True  # image coordinates of the visible frames, for the scatter plot
     keep_series: bool = False  # the time series needed by plots.trial_overview
     tag: str = ""  # free label carried into the row (e.g. figure-8 cell)
+    predictor: str = "zoh"  # target-motion predictor: 'zoh' | 'tcn'
+
+
+def controller_factory(method: str, vehicle, predictor: str = "zoh", **kwargs):
+    """factory(reference) -> Controller for ``sim.closed_loop.run_trial``."""
+    from uav_agent.control.controllers import make_controller
+
+    def factory(reference):
+        pred = None
+        if predictor != "zoh":
+            from uav_agent.prediction.factory import make_predictor
+
+            pred = make_predictor(predictor)
+        return make_controller(method, reference, vehicle, predictor=pred, **kwargs)
+
+    return factory
 
 
 def run_job(job: TrialJob) -> dict:
@@ -27,16 +43,15 @@ def run_job(job: TrialJob) -> dict:
     from sim.closed_loop import run_trial
     from sim.config import load_sim_config
     from sim.scenario import Scenario
-    from uav_agent.control.controllers import make_controller
-
     vehicle = load_vehicle(job.vehicle_path)
     sim_cfg = load_sim_config(job.sim_path)
     scenario = Scenario.model_validate(job.scenario)
-    result = run_trial(scenario, lambda ref: make_controller(job.method, ref, vehicle), vehicle, sim_cfg, record=job.keep_series)
+    result = run_trial(scenario, controller_factory(job.method, vehicle, job.predictor), vehicle, sim_cfg, record=job.keep_series)
     m = result.metrics
     row = {
         "trial": job.trial,
         "method": job.method,
+        "predictor": job.predictor,
         "tag": job.tag,
         "scenario": scenario.name,
         "seed": scenario.seed,

@@ -13,12 +13,14 @@ s = 2 pi r / ticks_per_rev the ground distance per tick (m):
 LP is a causal Butterworth low-pass (``scipy.signal.butter``, order and cutoff in config,
 designed for the nominal reading rate ``sample_rate_hz``), run sample by sample with its state
 (second-order sections, transposed direct form II). Optionally v_x and omega_z pass through their
-own low-pass (``rate_cutoff_hz``; off by default: they are then the raw wheel-speed averages).
+own low-pass (``speed_cutoff_hz``, ``yaw_rate_cutoff_hz``): by default v_x is the raw wheel-speed
+average (a low-pass would only add lag to it) and omega_z passes an 8 Hz low-pass, which halves
+its tick-quantization noise (0.03 rad/s per tick of difference at 50 Hz).
 
 Frames: N (x forward, z up). Validity: v_x and omega_z are valid from the second reading on;
 a_x after ``accel_warmup_s`` of readings (the filter's transient). A gap longer than
-``max_gap_s`` or a non-increasing stamp resets the estimator (the reading that follows a gap
-starts afresh).
+``max_gap_s`` resets the estimator (the reading after the gap starts afresh, counted in
+``resets``); a reading whose stamp does not increase is dropped (counted in ``rejected``).
 
 Readings are anything with ``stamp_s`` (s), ``left_ticks`` and ``right_ticks`` (cumulative
 ints): ``EncoderReading`` here, ``sim.ugv.EncoderReading``, ``common.messages.WheelEncoderTicks``.
@@ -41,17 +43,18 @@ class OdometryConfig(StrictModel):
     """Estimator settings (the geometry comes from ``common.config.UGVConfig``)."""
 
     sample_rate_hz: float = Field(50.0, gt=0.0, description="nominal encoder reading rate the filters are designed for")
-    accel_cutoff_hz: float = Field(4.0, gt=0.0, description="Butterworth cutoff of the a_x low-pass")
+    accel_cutoff_hz: float = Field(5.0, gt=0.0, description="Butterworth cutoff of the a_x low-pass")
     accel_filter_order: int = Field(2, ge=1, le=8)
-    rate_cutoff_hz: float | None = Field(None, gt=0.0, description="optional low-pass of v_x and omega_z")
-    rate_filter_order: int = Field(2, ge=1, le=8)
+    speed_cutoff_hz: float | None = Field(None, gt=0.0, description="optional low-pass of v_x (None: raw)")
+    yaw_rate_cutoff_hz: float | None = Field(8.0, gt=0.0, description="optional low-pass of omega_z (None: raw)")
+    rate_filter_order: int = Field(2, ge=1, le=8, description="order of the v_x / omega_z low-passes")
     accel_warmup_s: float = Field(0.5, ge=0.0, description="a_x invalid for this long after a (re)start")
     max_gap_s: float = Field(0.2, gt=0.0, description="a longer gap between readings resets the estimator")
 
     @model_validator(mode="after")
     def _below_nyquist(self) -> "OdometryConfig":
         nyquist = 0.5 * self.sample_rate_hz
-        for name in ("accel_cutoff_hz", "rate_cutoff_hz"):
+        for name in ("accel_cutoff_hz", "speed_cutoff_hz", "yaw_rate_cutoff_hz"):
             fc = getattr(self, name)
             if fc is not None and fc >= nyquist:
                 raise ValueError(f"{name} ({fc} Hz) must be below the Nyquist rate {nyquist} Hz")
@@ -130,10 +133,8 @@ class DiffDriveOdometry:
         self.m_per_tick = 2.0 * math.pi * ugv.wheel_radius_m / ugv.encoder_ticks_per_rev
         c = self.cfg
         self._accel_lp = SOSFilter(butter_sos(c.accel_filter_order, c.accel_cutoff_hz, c.sample_rate_hz))
-        self._v_lp = self._w_lp = None
-        if c.rate_cutoff_hz is not None:
-            sos = butter_sos(c.rate_filter_order, c.rate_cutoff_hz, c.sample_rate_hz)
-            self._v_lp, self._w_lp = SOSFilter(sos), SOSFilter(sos)
+        lp = lambda fc: None if fc is None else SOSFilter(butter_sos(c.rate_filter_order, fc, c.sample_rate_hz))  # noqa: E731
+        self._v_lp, self._w_lp = lp(c.speed_cutoff_hz), lp(c.yaw_rate_cutoff_hz)
         self.resets = 0  # gaps and stamp errors that restarted the estimator
         self.rejected = 0  # readings with a non-increasing stamp
         self.updates = 0
@@ -175,6 +176,7 @@ class DiffDriveOdometry:
             self._accel_lp.reset(0.0)
             if self._v_lp is not None:
                 self._v_lp.reset(v_x)
+            if self._w_lp is not None:
                 self._w_lp.reset(w_z)
             a_raw = 0.0
         else:
@@ -182,7 +184,9 @@ class DiffDriveOdometry:
         self._v_prev = v_x
         a_x = self._accel_lp.step(a_raw)
         if self._v_lp is not None:
-            v_x, w_z = self._v_lp.step(v_x), self._w_lp.step(w_z)
+            v_x = self._v_lp.step(v_x)
+        if self._w_lp is not None:
+            w_z = self._w_lp.step(w_z)
         warm = t - self._t_start >= self.cfg.accel_warmup_s
         self.last = MotionEstimate(t, v_x, a_x, w_z, True, warm, True)
         return self.last

@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from common.config import VehicleConfig
@@ -25,9 +24,3 @@ def model(params):
 def copa_cfg():
     return load_mpc_config("copa")
 
-
-def hover_ref(H, p=(1.0, 0.0, 2.0)):
-    x_ref = np.zeros((H + 1, 13))
-    x_ref[:, 0:3] = p
-    x_ref[:, 6] = 1.0
-    return x_ref

@@ -9,7 +9,6 @@ import scipy.sparse as sp
 from common.config import GRAVITY_MPS2
 from common.model import IX_THETA, IX_UI, IX_VI, NX, consistent_image_state, target_in_camera_np
 from common.rotations import quat_from_axis_angle, quat_mul, quat_normalize
-from tests.control.conftest import hover_ref
 from uav_agent.control.bench import model_closed_loop
 from uav_agent.control.config import MPCConfig, load_mpc_config
 from uav_agent.control.mpc import (
@@ -20,6 +19,13 @@ from uav_agent.control.mpc import (
 )
 
 TOL = 2e-3  # OSQP eps_abs 1e-3 on scaled rows
+
+
+def hover_ref(H, p=(1.0, 0.0, 2.0)):
+    x_ref = np.zeros((H + 1, 13))
+    x_ref[:, 0:3] = p
+    x_ref[:, 6] = 1.0
+    return x_ref
 
 
 def random_state(rng, params):

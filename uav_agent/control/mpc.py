@@ -17,7 +17,12 @@ One QP per call, full-space (states and controls are variables):
 The Hessian (Gauss-Newton = the cost's own, diagonal) and the CSC patterns of P and A are fixed
 at construction; each call writes only value arrays (``Ax``, ``l``, ``u``, ``q``) through index
 maps built once, and warm-starts OSQP with the previous primal/dual solution shifted by the
-elapsed time (fractional stages, linear interpolation).
+elapsed time (fractional stages, linear interpolation). The QP is scaled once at start-up
+(image states in focal-length units, then Ruiz equilibration of a nominal linearization) and OSQP
+runs with scaling=0: OSQP's own scaling is recomputed on every matrix update and cost ~2/3 of it.
+Planned inputs are clipped into their (hard) box to remove ADMM's eps-level violations.
+A cold start (first call, after reset or hover fallback) rolls hover out through the model and
+runs ``init_iterations`` SQP iterations (loose tolerances first).
 
 Quaternions are wxyz (``common.model``).
 """
@@ -310,7 +315,6 @@ class MPCSolver:
         # ---- fixed scaling (computed once, OSQP runs with scaling=0): z = D z_s, rows times E,
         # cost times c. OSQP's own Ruiz scaling is re-run on every matrix update (~2/3 of the
         # update cost here); a fixed equilibration of a nominal linearization does as well.
-        self._E_entry_rows = np.asarray(self._A_indices)
         self._col_of_entry = np.repeat(np.arange(n), np.diff(self._A_indptr))
         self._compute_scaling(self.cfg.osqp.scaling)
         DE = self._D[self._col_of_entry] * self._E[self._A_indices]
@@ -470,7 +474,6 @@ class MPCSolver:
         self._z_prev: np.ndarray | None = None
         self._y_prev: np.ndarray | None = None
         self._n_fail = 0
-        self._last_good: MPCSolution | None = None
 
     def set_weights(self, cfg: MPCConfig) -> None:
         """Change the cost weights (same flags and horizon): updates P's values and q's L1 part."""
@@ -613,7 +616,6 @@ class MPCSolver:
             S = z[self.oS:].reshape(H, self.ns)
             sol = MPCSolution(X.copy(), U.copy(), STATUS_OK, osqp_status, iters,
                               float(S.max()) if S.size else 0.0, slacks=S.copy())
-            self._last_good = sol
         else:
             sol = self._fallback(x0, osqp_status, iters, elapsed_s)
         t_ext += time.perf_counter() - te

@@ -1,0 +1,76 @@
+"""The CLI commands as a user runs them (subprocesses), on short durations."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def copa(*args, timeout=240):
+    env = {**os.environ, "MPLBACKEND": "Agg", "COLUMNS": "120"}
+    return subprocess.run(
+        [sys.executable, "-m", "experiments.cli", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
+    )
+
+
+def test_help_lists_the_commands():
+    r = copa("--help")
+    assert r.returncode == 0
+    for cmd in ("demo", "experiment", "bench"):
+        assert cmd in r.stdout
+    for sub in (("experiment", "compare", "--help"), ("experiment", "figure8", "--help"), ("demo", "--help"), ("bench", "--help")):
+        r = copa(*sub)
+        assert r.returncode == 0, r.stderr
+        assert "--out" in r.stdout or "--json" in r.stdout
+
+
+def test_unknown_method_is_rejected():
+    r = copa("experiment", "compare", "--trials", "1", "--methods", "copa,nope", "--out", "/tmp/x")
+    assert r.returncode == 2
+    assert "nope" in r.stderr
+
+
+def test_compare_writes_summary_csv_figures_and_report(tmp_path):
+    out = tmp_path / "cmp"
+    r = copa("experiment", "compare", "--trials", "2", "--seed", "3", "--duration", "3", "--methods", "copa,coni-pid",
+             "--workers", "2", "--out", str(out))
+    assert r.returncode == 0, r.stderr + r.stdout
+    s = json.loads((out / "summary.json").read_text())
+    for m in ("copa", "coni-pid"):
+        e = s["methods"][m]
+        for key in ("trials", "successes", "out_of_fov", "out_of_range", "rmse_mean_m", "visibility_rate",
+                    "median_image_distance_px", "mean_image_distance_px"):
+            assert key in e
+        assert e["trials"] == 2
+        assert e["successes"] + e["out_of_fov"] + e["out_of_range"] + e["failed"] == 2
+        assert 0.0 <= e["visibility_rate"] <= 1.0
+    rows = (out / "trials.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 4
+    for png in ("image_scatter.png", "rmse_distribution.png", "outcomes.png"):
+        assert (out / png).stat().st_size > 10_000
+    assert "paper" in (out / "report.md").read_text()
+
+
+def test_figure8_writes_the_table(tmp_path):
+    out = tmp_path / "f8"
+    r = copa("experiment", "figure8", "--duration", "2", "--methods", "copa", "--workers", "2", "--out", str(out))
+    assert r.returncode == 0, r.stderr + r.stdout
+    cells = json.loads((out / "summary.json").read_text())["cells"]
+    assert {(c["shape"], c["scale"]) for c in cells} == {(a, b) for a in ("standard", "eccentric") for b in ("small", "medium", "large")}
+    for c in cells:
+        assert set(c) >= {"shape", "scale", "method", "out_of_range", "rmse_m", "visibility_rate",
+                          "mean_image_distance_px", "std_image_distance_px"}
+    assert "Tracking RMSE" in (out / "report.md").read_text()
+
+
+def test_demo_prints_summary_and_writes_plot(tmp_path):
+    r = copa("demo", "--duration", "3", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert "tracking RMSE" in r.stdout
+    assert (tmp_path / "demo.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "summary.json").read_text())["outcome"] == "success"

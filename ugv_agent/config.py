@@ -1,0 +1,65 @@
+"""UGV agent configuration (``configs/ugv.yaml``), validated; errors name the field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Union
+
+from pydantic import Field, PrivateAttr, field_validator
+
+from common.config import ConfigError, StrictModel, UGVConfig, load_config, load_vehicle
+from common.topics import check_id
+from common.transport import TransportConfig
+from ugv_agent.encoders import SerialEncoderConfig, SimEncoderConfig
+from ugv_agent.odometry import OdometryConfig
+
+EncoderSpec = Annotated[Union[SimEncoderConfig, SerialEncoderConfig], Field(discriminator="kind")]
+
+
+class UGVAgentConfig(StrictModel):
+    """The UGV agent.
+
+    robot_id: this UGV's id (key chunk of copa/<fleet>/ugv/<id>/...); vehicle_config: the YAML
+    with the shared ``VehicleConfig`` (its ``ugv`` part gives wheel radius, track width and
+    ticks per revolution), relative to this file's folder, then ``configs/``; publish_rate_hz:
+    motion estimates per second; status_period_s: AgentStatus period (s); stale_after_s: the
+    estimate is flagged invalid when the newest reading is older than this (s).
+    """
+
+    robot_id: str = "ugv1"
+    vehicle_config: str = "vehicle.yaml"
+    publish_rate_hz: float = Field(50.0, gt=0.0)
+    status_period_s: float = Field(1.0, gt=0.0)
+    stale_after_s: float = Field(0.1, gt=0.0)
+    encoder: EncoderSpec = SimEncoderConfig()
+    odometry: OdometryConfig = OdometryConfig()
+    transport: TransportConfig = TransportConfig()
+
+    _source_dir: Path | None = PrivateAttr(None)
+
+    @field_validator("robot_id")
+    @classmethod
+    def _check_robot_id(cls, v: str) -> str:
+        return check_id(v, "robot_id")
+
+    def ugv(self) -> UGVConfig:
+        """The UGV geometry from ``vehicle_config``."""
+        candidates = []
+        if self._source_dir is not None:
+            candidates.append(self._source_dir / self.vehicle_config)
+        candidates.append(Path(self.vehicle_config))
+        for c in candidates:
+            if c.exists():
+                return load_vehicle(c).ugv
+        return load_vehicle(self.vehicle_config).ugv  # resolve_config_path: configs/ fallback
+
+
+def load_agent_config(path: str | Path) -> UGVAgentConfig:
+    cfg = load_config(path, UGVAgentConfig)
+    from common.config import resolve_config_path
+
+    cfg._source_dir = resolve_config_path(path).resolve().parent
+    return cfg
+
+
+__all__ = ["UGVAgentConfig", "load_agent_config", "ConfigError"]
