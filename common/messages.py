@@ -228,6 +228,9 @@ def encode_bulk(header: Message, data: bytes | bytearray | memoryview) -> bytes:
 def decode_bulk(cls: type[M], payload: bytes | bytearray | memoryview) -> tuple[M, memoryview]:
     """Split a bulk payload into its header (a ``cls``) and a view of the raw bytes.
 
+    The header also keeps the view (``bulk_data(header)``; a private attribute, so compare
+    decoded headers by ``model_dump()``).
+
     Raises ``DecodeError`` on a bad prefix, a truncated header, a bad header, or (for headers
     with ``data_bytes``) a raw part of the wrong length.
     """

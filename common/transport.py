@@ -330,6 +330,19 @@ class Publisher(ABC):
     @abstractmethod
     def _send(self, payload: bytes) -> None: ...
 
+    @abstractmethod
+    def has_subscribers(self) -> bool:
+        """Whether a subscriber (in any connected process) currently matches this key."""
+
+    def wait_for_subscribers(self, timeout_s: float, poll_s: float = 0.01) -> bool:
+        """Block until ``has_subscribers()`` or ``timeout_s`` (s) passes; returns the former."""
+        deadline = time.monotonic() + timeout_s
+        while not self.has_subscribers():
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(poll_s)
+        return True
+
     def close(self) -> None:  # noqa: B027 - optional
         pass
 
@@ -504,6 +517,10 @@ class InMemoryBus:
         for deliver in targets:
             deliver(bytes(payload))
 
+    def has_subscribers(self, key: str) -> bool:
+        with self._lock:
+            return any(key_matches(e, key) for e, _ in self._subs.values())
+
     def subscribe(self, key_expr: str, deliver: Callable[[bytes], bool]) -> Callable[[], None]:
         with self._lock:
             i = self._id()
@@ -546,6 +563,9 @@ class _InMemoryPublisher(Publisher):
 
     def _send(self, payload: bytes) -> None:
         self._bus.put(self.key, payload)
+
+    def has_subscribers(self) -> bool:
+        return self._bus.has_subscribers(self.key)
 
 
 class InMemoryTransport(Transport):
@@ -617,6 +637,9 @@ class _ZenohPublisher(Publisher):
 
     def _send(self, payload: bytes) -> None:
         self._pub.put(payload)
+
+    def has_subscribers(self) -> bool:
+        return bool(self._pub.matching_status.matching)
 
     def close(self) -> None:
         pub, self._pub = self._pub, None

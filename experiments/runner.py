@@ -22,6 +22,8 @@ def default_workers() -> int:
 
 
 def _progress() -> Progress:
+    """A live bar on a terminal; elsewhere (logs, CI) rich prints nothing live, so run_parallel
+    also prints one line per finished job."""
     return Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -51,16 +53,25 @@ def run_parallel(
     results: list[R | None] = [None] * len(jobs)
     with _progress() as progress:
         task = progress.add_task(description, total=len(jobs), last="")
+        done = [0]
+
+        def finished(i: int) -> None:
+            done[0] += 1
+            text = describe(jobs[i], results[i]) if describe else ""
+            progress.update(task, advance=1, last=text)
+            if not progress.console.is_terminal:
+                print(f"[{done[0]}/{len(jobs)}] {text}", flush=True)
+
         if workers <= 1 or len(jobs) <= 1:
             for i, job in enumerate(jobs):
                 results[i] = fn(job)
-                progress.update(task, advance=1, last=describe(job, results[i]) if describe else "")
+                finished(i)
         else:
             ctx = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+            with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=_init_worker) as pool:
                 futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
                 for fut in as_completed(futures):
                     i = futures[fut]
                     results[i] = fut.result()
-                    progress.update(task, advance=1, last=describe(jobs[i], results[i]) if describe else "")
+                    finished(i)
     return results  # type: ignore[return-value]

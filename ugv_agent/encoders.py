@@ -189,9 +189,12 @@ class SerialEncoderDriver(EncoderDriver):
 
     name = "serial"
 
-    def __init__(self, cfg: SerialEncoderConfig, clock=time.time):
+    def __init__(self, cfg: SerialEncoderConfig, clock=time.time, opener=None):
+        """clock: s, stamps lines on arrival; opener: returns an open pyserial-like port (default:
+        ``serial.serial_for_url(cfg.port, ...)``), for tests."""
         self.cfg = cfg
         self._clock = clock
+        self._opener = opener
         self._queue: collections.deque[EncoderReading] = collections.deque(maxlen=cfg.queue_size)
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -207,6 +210,8 @@ class SerialEncoderDriver(EncoderDriver):
     def _open(self):
         import serial
 
+        if self._opener is not None:
+            return self._opener()
         return serial.serial_for_url(self.cfg.port, baudrate=self.cfg.baudrate, timeout=self.cfg.read_timeout_s)
 
     def _run(self) -> None:
@@ -234,16 +239,20 @@ class SerialEncoderDriver(EncoderDriver):
 
     def _read_lines(self, port) -> None:
         buf = b""
+        discarding = False  # inside an over-long line: drop up to its newline
         while not self._stop.is_set():
             chunk = port.readline(self.cfg.max_line_bytes + 1)
             if not chunk:
                 continue
             stamp = self._clock()
+            if discarding:
+                discarding = not chunk.endswith(b"\n")
+                continue
             buf += chunk
             if not buf.endswith(b"\n"):
                 if len(buf) > self.cfg.max_line_bytes:
                     self._count("malformed", f"line longer than {self.cfg.max_line_bytes} B")
-                    buf = b""
+                    buf, discarding = b"", True
                 continue  # partial line (timeout mid-line): keep reading
             line, buf = buf, b""
             self.handle_line(line, stamp)

@@ -39,6 +39,13 @@ from scipy import signal
 from common.config import StrictModel, UGVConfig
 
 
+ESTIMATOR_RMSE_BOUNDS: dict[str, float] = {"v_x": 0.03, "a_x": 0.30, "omega_z": 0.04}
+"""RMSE (m/s, m/s^2, rad/s) the tests hold this estimator to against the simulator's truth, at
+50 Hz readings with configs/sim.yaml's encoder quantization and noise, under random commands
+every 10 s across the whole UGV envelope (tests/ugv_agent/test_odometry.py states the set-up and
+the measured values; tests/integration/test_ugv_loopback.py holds the live agent to them)."""
+
+
 class OdometryConfig(StrictModel):
     """Estimator settings (the geometry comes from ``common.config.UGVConfig``)."""
 

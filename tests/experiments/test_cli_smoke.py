@@ -74,3 +74,13 @@ def test_demo_prints_summary_and_writes_plot(tmp_path):
     assert "tracking RMSE" in r.stdout
     assert (tmp_path / "demo.png").stat().st_size > 10_000
     assert json.loads((tmp_path / "summary.json").read_text())["outcome"] == "success"
+
+
+def test_bench_json_has_the_figures():
+    r = copa("bench", "--json", "--steps", "2000", "--ipopt-steps", "3", "--skip", "ugv_link", timeout=400)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    for key in ("mpc_step_ms", "ipopt_step_ms"):
+        assert out[key]["p50"] > 0 and out[key]["p99"] >= out[key]["p50"]
+    assert out["mpc_step_ms"]["n"] >= 2000
+    assert out["sim_realtime_factor"] > 0

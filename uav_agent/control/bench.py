@@ -9,6 +9,7 @@ sequence of MPC problems.
 * ``model_closed_loop(...)`` makes such a sequence without the simulator: the RK4 model itself
   as the plant and a UGV with smoothly varying commands (for tests and quick measurements; the
   lead's ``copa bench`` uses the rotorpy closed loop).
+* ``bench_ipopt(problems, n_steps)`` is what ``copa bench`` calls with the rotorpy loop's record.
 * ``pin_to_one_core()`` restricts the process to one CPU (the targets are per core).
 
 ``python -m uav_agent.control.bench --steps 2000 --ipopt-steps 200`` prints one JSON object.
@@ -116,6 +117,23 @@ def time_ipopt(problems: Sequence[Problem], cfg: MPCConfig, vehicle: VehicleConf
         if i >= skip:
             times.append(info["time_ms"]); iters.append(info["iter"])
     return {"ipopt_step_ms": summarize_ms(times), "ipopt_iter": summarize_ms(iters), "ipopt_failures": fails}
+
+
+def bench_ipopt(problems: Sequence[Problem], n_steps: int = 200, vehicle_path: str = "vehicle.yaml",
+                method: str = "copa", start: int | None = None) -> dict:
+    """IPOPT step time on ``n_steps`` consecutive recorded problems (from
+    ``MPCController(record=True).problems`` of a closed loop), by default starting after the
+    first 3 s (300 steps) or as late as the record allows. Returns summarize_ms's dict plus
+    'iter_p50', 'failures' and 'start'."""
+    vehicle = load_vehicle(vehicle_path)
+    cfg = load_mpc_config(method)
+    if start is None:
+        start = min(300, max(len(problems) - n_steps, 0))
+    window = list(problems[start:start + n_steps])
+    r = time_ipopt(window, cfg, vehicle)
+    out = dict(r["ipopt_step_ms"])
+    out.update({"iter_p50": r["ipopt_iter"]["p50"], "failures": r["ipopt_failures"], "start": start})
+    return out
 
 
 def bench(method: str = "copa", n_steps: int = 2000, ipopt_steps: int = 200, pin: bool = True) -> dict:

@@ -551,9 +551,17 @@ class MPCSolver:
             z_ws = self._shifted(self._z_prev, 0, shift)
             y_ws = self._shifted(self._y_prev, 1, shift)
             n_iter = 1
+        x0 = x0.copy()
         if not self.uses_image_states:
-            x0 = x0.copy()
             x0[IX_UI] = x0[IX_VI] = 0.0
+        if not cold:
+            # q and -q are the same attitude, but the linearization is not sign-invariant: a
+            # measurement that crosses the hemisphere (|q_w| ~ 0 at a relative yaw of ~180 deg,
+            # then a canonicalizing estimator flips it) would make x0 inconsistent with the whole
+            # warm-started plan. Keep x0's quaternion in the plan's hemisphere.
+            q_ws = z_ws[self.oX + IX_Q.start:self.oX + IX_Q.stop]
+            if float(np.dot(x0[IX_Q], q_ws)) < 0.0:
+                x0[IX_Q] = -x0[IX_Q]
         z_ws[self.oX:self.oX + NX] = x0
         # cost vector (scaled): only the state-reference part changes
         self._qs[self.oX:self.oU] = self._q_x_fac * x_ref.ravel()

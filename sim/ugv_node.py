@@ -1,0 +1,135 @@
+"""The simulated UGV on the wire: ``copa sim ugv --scenario FILE``.
+
+Runs ``sim.ugv.UGVPlant`` in real time under the scenario's UGV commands, reads
+``sim.ugv.WheelEncoders`` at ``SimConfig.rates.ugv_motion_hz`` and publishes, per reading:
+
+- ``WheelEncoderTicks`` on ``copa/<fleet>/ugv/<id>/encoders`` (what a UGV agent's sim driver
+  consumes, exactly like a real encoder board's lines);
+- ``SimUGVTruth`` on ``copa/<fleet>/sim/ugv/<id>/truth`` (truth v_x, a_x, omega_z and pose, for
+  tests and plots; agents never read it).
+
+Both carry the same ``stamp_s = t0 + t_sim`` (s, wall clock; t0 = the wall-clock start), so a
+reading's stamp is its exact sampling time and estimates can be matched to truth by stamp. The
+plant steps ``physics_dt_s`` (``SimConfig.rates``), the encoders are read every
+``1 / ugv_motion_hz``. A ``RateLoop`` keeps the reads in real time (overruns are counted; if
+the process falls behind, simulated time slows rather than jumps, and stamps stay consistent).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Callable
+
+from common.config import VehicleConfig
+from common.messages import SimUGVTruth, WheelEncoderTicks
+from common.rate import RateLoop
+from common.topics import topic
+from common.transport import Transport
+from sim.config import SimConfig
+from sim.scenario import Scenario, initial_state, ugv_command_at
+from sim.ugv import UGVPlant, WheelEncoders
+
+log = logging.getLogger(__name__)
+
+ROLE = "sim_ugv"
+
+
+class SimUGVNode:
+    """One simulated UGV. ``step()`` advances one encoder period and publishes."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        vehicle: VehicleConfig,
+        sim_cfg: SimConfig,
+        transport: Transport,
+        robot_id: str,
+        wall_clock: Callable[[], float] = time.time,
+    ):
+        self.scenario = scenario
+        self.sim_cfg = sim_cfg
+        rates = sim_cfg.rates
+        self.read_period_s = 1.0 / rates.ugv_motion_hz
+        substeps = self.read_period_s / rates.physics_dt_s
+        if abs(substeps - round(substeps)) > 1e-6 or round(substeps) < 1:
+            raise ValueError(
+                f"physics_dt_s {rates.physics_dt_s} must divide the encoder period {self.read_period_s} s"
+            )
+        self.substeps = int(round(substeps))
+        self.physics_dt_s = rates.physics_dt_s
+        streams = scenario.streams()
+        init = initial_state(scenario, vehicle)
+        self.plant = UGVPlant(vehicle.ugv, init.ugv_position_m, init.ugv_yaw_rad, v0_m_s=init.ugv_speed_m_s)
+        self.encoders = WheelEncoders(vehicle.ugv, sim_cfg.encoders, streams["encoders"])
+        self.schedule = scenario.ugv_schedule()
+        self.ticks_pub = transport.publisher(topic("ugv_encoders"), robot_id)
+        self.truth_pub = transport.publisher(topic("sim_ugv_truth"), robot_id)
+        self._wall = wall_clock
+        self.t0_wall_s = wall_clock()  # reset when run() starts
+        self.reads = 0
+        self.loop: RateLoop | None = None
+
+    @property
+    def t_sim_s(self) -> float:
+        return self.plant.state.t_s
+
+    def step(self) -> bool:
+        """One encoder period: plant substeps, one reading, publish. False once the scenario ends."""
+        if self.t_sim_s >= self.scenario.duration_s - 1e-9:
+            return False
+        for _ in range(self.substeps):
+            self.plant.set_command(*ugv_command_at(self.schedule, self.plant.state.t_s))
+            self.plant.step(self.physics_dt_s)
+        s = self.plant.state
+        r = self.encoders.read(s, self.read_period_s)
+        stamp = self.t0_wall_s + r.stamp_s
+        self.ticks_pub.put(WheelEncoderTicks(stamp_s=stamp, left_ticks=r.left_ticks, right_ticks=r.right_ticks))
+        cmd = self.plant.command
+        self.truth_pub.put(
+            SimUGVTruth(
+                stamp_s=stamp, t_sim_s=s.t_s, p_N_in_W=tuple(float(x) for x in s.p_N_in_W), yaw_rad=s.yaw_rad,
+                v_x=s.v_x, a_x=s.a_x, omega_z=s.omega_z, speed_cmd_m_s=cmd[0], yaw_rate_cmd_rad_s=cmd[1],
+            )
+        )
+        self.reads += 1
+        return True
+
+    def wait_for_subscriber(self, timeout_s: float) -> bool:
+        """Hold simulated time at 0 until someone subscribes to the encoder ticks (bounded, s)."""
+        ok = self.ticks_pub.wait_for_subscribers(timeout_s)
+        if not ok:
+            log.warning("no encoder subscriber after %.1f s: starting anyway", timeout_s)
+        return ok
+
+    def run(self, stop: threading.Event | None = None, duration_s: float | None = None) -> None:
+        """Real time until the scenario ends, ``duration_s`` (s, wall) passes or ``stop`` is set."""
+        if self.reads == 0:
+            self.t0_wall_s = self._wall()
+        self.loop = RateLoop(1.0 / self.read_period_s, name="sim/ugv")
+        stats = self.loop.run(self.step, stop=stop, duration_s=duration_s)
+        log.info("sim ugv done: %d reads, t_sim %.2f s, %d overruns", self.reads, self.t_sim_s, stats.overruns)
+
+
+def main(
+    scenario: Scenario,
+    vehicle: VehicleConfig,
+    sim_cfg: SimConfig,
+    transport: Transport,
+    robot_id: str,
+    duration_s: float | None = None,
+    stop: threading.Event | None = None,
+    wait_subscriber_s: float = 0.0,
+) -> int:
+    """Run one simulated UGV on an open transport (the caller closes it); returns 0.
+    wait_subscriber_s > 0: first wait (at most that long, s) for an encoder subscriber, so that
+    simulated time 0 is seen by the agent (deterministic runs)."""
+    transport.declare_liveliness(ROLE, robot_id)
+    node = SimUGVNode(scenario, vehicle, sim_cfg, transport, robot_id)
+    if wait_subscriber_s > 0:
+        node.wait_for_subscriber(wait_subscriber_s)
+    log.info("sim ugv %s: scenario %s (%.0f s), encoders at %.0f Hz", robot_id, scenario.name,
+             scenario.duration_s, 1.0 / node.read_period_s)
+    node.run(stop=stop, duration_s=duration_s)
+    return 0

@@ -1,0 +1,158 @@
+"""Run ``copa sim ugv`` + ``copa ugv`` as separate processes on 127.0.0.1 (tests, benchmark).
+
+``LoopbackUGV`` picks free TCP ports at run time, starts the UGV agent (listening on one port,
+connecting to the simulator's) and the simulated UGV (listening on the other; it holds simulated
+time at 0 until the agent subscribes, so runs are deterministic in simulated time), and always
+stops both (SIGTERM, then SIGKILL after a bounded wait). Observers connect to ``endpoints``.
+Multicast scouting is off; only explicit loopback endpoints are used.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+from common.config import REPO_ROOT
+from common.transport import TransportConfig
+
+STOP_TIMEOUT_S = 5.0  # SIGTERM -> SIGKILL
+WAIT_SUBSCRIBER_S = 20.0  # the simulator holds t_sim = 0 until the agent has subscribed
+LOOPBACK = "127.0.0.1"
+
+
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago (bind to port 0)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((LOOPBACK, 0))
+        return s.getsockname()[1]
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/{LOOPBACK}:{port}"
+
+
+def copa_command() -> list[str]:
+    """How to run ``copa`` from this interpreter (no reliance on PATH)."""
+    return [sys.executable, "-m", "experiments.cli"]
+
+
+class LoopbackUGV:
+    """Context manager: simulated UGV + UGV agent processes on loopback.
+
+    scenario: scenario YAML for ``copa sim ugv``; agent_config: YAML for ``copa ugv``;
+    duration_s: wall-clock life of both (bounds a forgotten run); log files land in ``log_dir``.
+    """
+
+    def __init__(
+        self,
+        scenario: str | Path = "scenarios/random.yaml",
+        agent_config: str | Path = "ugv.yaml",
+        duration_s: float = 60.0,
+        fleet: str | None = None,
+        robot_id: str = "ugv1",
+        log_dir: str | Path | None = None,
+        extra_sim_args: list[str] | None = None,
+    ):
+        self.scenario = str(scenario)
+        self.agent_config = str(agent_config)
+        self.duration_s = duration_s
+        self.fleet = fleet or f"t{uuid.uuid4().hex[:10]}"
+        self.robot_id = robot_id
+        self.sim_port = free_tcp_port()
+        self.agent_port = free_tcp_port()
+        while self.agent_port == self.sim_port:
+            self.agent_port = free_tcp_port()
+        self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix="copa-loopback-"))
+        self.extra_sim_args = extra_sim_args or []
+        self.sim: subprocess.Popen | None = None
+        self.agent: subprocess.Popen | None = None
+        self._logs: list = []
+
+    @property
+    def endpoints(self) -> list[str]:
+        return [endpoint(self.sim_port), endpoint(self.agent_port)]
+
+    def observer_config(self) -> TransportConfig:
+        """Transport config of a third process connecting to both."""
+        return TransportConfig(fleet=self.fleet, mode="peer", listen=[], connect=self.endpoints,
+                               multicast_scouting=False)
+
+    def _spawn(self, name: str, args: list[str]) -> subprocess.Popen:
+        out = open(self.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in stop()
+        self._logs.append(out)
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        return subprocess.Popen(copa_command() + args, cwd=REPO_ROOT, stdout=out, stderr=subprocess.STDOUT,
+                                env=env, start_new_session=True)
+
+    def start_sim(self) -> None:
+        self.sim = self._spawn("sim", [
+            "sim", "ugv", "--scenario", self.scenario, "--robot-id", self.robot_id, "--fleet", self.fleet,
+            "--listen", endpoint(self.sim_port), "--no-multicast", "--duration", str(self.duration_s),
+            "--wait-subscriber", str(WAIT_SUBSCRIBER_S), *self.extra_sim_args,
+        ])
+
+    def start_agent(self) -> None:
+        self.agent = self._spawn("agent", [
+            "ugv", "--config", self.agent_config, "--robot-id", self.robot_id, "--fleet", self.fleet,
+            "--listen", endpoint(self.agent_port), "--connect", endpoint(self.sim_port), "--no-multicast",
+            "--duration", str(self.duration_s),
+        ])
+
+    def start(self) -> "LoopbackUGV":
+        self.start_agent()
+        self.start_sim()
+        return self
+
+    def log(self, name: str) -> str:
+        p = self.log_dir / f"{name}.log"
+        return p.read_text(errors="replace") if p.exists() else ""
+
+    @staticmethod
+    def kill(proc: subprocess.Popen | None, sig: int = signal.SIGTERM, timeout_s: float = STOP_TIMEOUT_S) -> int | None:
+        """Signal one process we started, wait (bounded), SIGKILL if it lingers; its return code."""
+        if proc is None:
+            return None
+        if proc.poll() is None:
+            try:
+                proc.send_signal(sig)
+                proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=timeout_s)
+            except ProcessLookupError:
+                pass
+        return proc.returncode
+
+    def stop(self) -> None:
+        for p in (self.agent, self.sim):
+            self.kill(p)
+        for f in self._logs:
+            f.close()
+        self._logs.clear()
+
+    def __enter__(self) -> "LoopbackUGV":
+        try:
+            return self.start()
+        except BaseException:
+            self.stop()
+            raise
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def wait_until(predicate, timeout_s: float, poll_s: float = 0.02) -> bool:
+    """Poll ``predicate()`` until true or ``timeout_s`` (s) passes."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return bool(predicate())
