@@ -8,8 +8,9 @@ Runs ``sim.ugv.UGVPlant`` in real time under the scenario's UGV commands, reads
 - ``SimUGVTruth`` on ``copa/<fleet>/sim/ugv/<id>/truth`` (truth v_x, a_x, omega_z and pose, for
   tests and plots; agents never read it).
 
-Both carry the same ``stamp_s = t0 + t_sim`` (s, wall clock; t0 = the wall-clock start), so a
-reading's stamp is its exact sampling time and estimates can be matched to truth by stamp. The
+Both carry the same ``stamp_s = t0 + t_sim`` (s, wall clock; t0 = the wall-clock start less one
+read period, so a reading's stamp is the wall time it is published at), so a reading's stamp is
+its exact sampling time and estimates can be matched to truth by stamp. The
 plant steps ``physics_dt_s`` (``SimConfig.rates``), the encoders are read every
 ``1 / ugv_motion_hz``. A ``RateLoop`` keeps the reads in real time (overruns are counted; if
 the process falls behind, simulated time slows rather than jumps, and stamps stay consistent).
@@ -18,6 +19,7 @@ the process falls behind, simulated time slows rather than jumps, and stamps sta
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from typing import Callable
@@ -34,6 +36,8 @@ from sim.ugv import UGVPlant, WheelEncoders
 log = logging.getLogger(__name__)
 
 ROLE = "sim_ugv"
+MAX_CATCH_UP_S = 0.5  # after a longer stall the stamps are re-anchored instead of caught up
+DUE_EPS = 1e-3  # fraction of a period: a reading due within it counts as due now
 
 
 class SimUGVNode:
@@ -69,6 +73,7 @@ class SimUGVNode:
         self._wall = wall_clock
         self.t0_wall_s = wall_clock()  # reset when run() starts
         self.reads = 0
+        self.reanchored = 0
         self.loop: RateLoop | None = None
 
     @property
@@ -103,13 +108,31 @@ class SimUGVNode:
             log.warning("no encoder subscriber after %.1f s: starting anyway", timeout_s)
         return ok
 
+    def _tick(self) -> bool:
+        """Publish every reading due by now (t0 + k T <= wall): one per period normally; after a
+        stall, the missed ones in a burst with their own stamps (up to ``MAX_CATCH_UP_S``; beyond
+        that the schedule is re-anchored and the stamps jump, which the agent sees as a gap)."""
+        due = math.floor((self._wall() - self.t0_wall_s) / self.read_period_s + DUE_EPS)
+        behind = due - self.reads
+        limit = max(1, int(MAX_CATCH_UP_S / self.read_period_s))
+        if behind > limit:
+            self.t0_wall_s += (behind - 1) * self.read_period_s
+            self.reanchored += 1
+            log.warning("sim ugv fell %.2f s behind real time: re-anchored the stamps", behind * self.read_period_s)
+            behind = 1
+        for _ in range(behind):
+            if not self.step():
+                return False
+        return True
+
     def run(self, stop: threading.Event | None = None, duration_s: float | None = None) -> None:
         """Real time until the scenario ends, ``duration_s`` (s, wall) passes or ``stop`` is set."""
-        if self.reads == 0:
-            self.t0_wall_s = self._wall()
+        if self.reads == 0:  # reading k (t_sim = k T) is due at wall start + (k - 1) T: its stamp
+            self.t0_wall_s = self._wall() - self.read_period_s
         self.loop = RateLoop(1.0 / self.read_period_s, name="sim/ugv")
-        stats = self.loop.run(self.step, stop=stop, duration_s=duration_s)
-        log.info("sim ugv done: %d reads, t_sim %.2f s, %d overruns", self.reads, self.t_sim_s, stats.overruns)
+        stats = self.loop.run(self._tick, stop=stop, duration_s=duration_s)
+        log.info("sim ugv done: %d reads, t_sim %.2f s, %d overruns, %d re-anchors", self.reads, self.t_sim_s,
+                 stats.overruns, self.reanchored)
 
 
 def main(

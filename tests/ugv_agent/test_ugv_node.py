@@ -117,3 +117,11 @@ def test_config_errors_name_the_field(tmp_path):
     p.write_text("robot_id: r2\nvehicle_config: v.yaml\n")
     (tmp_path / "v.yaml").write_text("ugv:\n  track_width_m: 0.8\n")
     assert load_agent_config(p).ugv().track_width_m == 0.8  # relative to the agent file's folder
+
+
+def test_robot_config_in_deploy_loads():
+    from common.config import REPO_ROOT
+
+    cfg = load_agent_config(REPO_ROOT / "deploy" / "ugv-robot.yaml")
+    assert cfg.encoder.kind == "serial" and cfg.transport.zenoh_config_file.endswith("pair-ugv.json5")
+    assert cfg.ugv() == load_vehicle().ugv
