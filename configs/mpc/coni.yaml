@@ -1,7 +1,8 @@
 # CoNi: relative-frame MPC with a body-fixed camera at theta = 0 (theta_dot = 0), no image cost,
 # no FOV/depth constraints (the image states are decoupled from the QP).
 # Tuning (by hand, issue 2): the same tracking weights as COPA so the comparison isolates the
-# perception terms; see copa.yaml for units.
+# perception terms; see copa.yaml for units. tilt_constraint off as in copa.yaml (the paper has
+# none; it is infeasible in the UGV's 3 m/s^2 + 3 m/s^2 manoeuvres).
 method: coni
 horizon: 20
 dt_s: 0.1
@@ -10,7 +11,7 @@ fixed_gimbal_angle_deg: 0.0
 image_cost: false
 fov_constraint: false
 depth_constraint: false
-tilt_constraint: true
+tilt_constraint: false
 Q:
   position: [10.0, 10.0, 20.0]
   velocity: [1.0, 1.0, 2.0]

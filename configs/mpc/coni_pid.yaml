@@ -2,7 +2,10 @@
 # (theta_dot = -(kp e + ki int e + kd de/dt), e = atan(v_I / f_y) rad), anti-windup.
 # Tuning (by hand, issue 2): CoNi's tracking weights; kp set for a ~0.25 s closed-loop time
 # constant of the pitch error (well inside the 180 deg/s rate limit), small ki against a steady
-# lag on a circling target, kd with a 50 ms filter against measurement noise.
+# lag on a circling target, kd with a 50 ms filter against measurement noise. tilt_constraint
+# off as in copa.yaml. On rotorpy the pitch error is small (median |v_I| ~11 px); the image
+# distance (~90 px) is the lateral u_I, which a pitch-only gimbal cannot correct (the CoNi body
+# MPC has no image state and no yaw objective).
 method: coni-pid
 horizon: 20
 dt_s: 0.1
@@ -10,7 +13,7 @@ gimbal: pid
 image_cost: false
 fov_constraint: false
 depth_constraint: false
-tilt_constraint: true
+tilt_constraint: false
 Q:
   position: [10.0, 10.0, 20.0]
   velocity: [1.0, 1.0, 2.0]

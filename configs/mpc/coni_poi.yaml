@@ -1,7 +1,14 @@
 # CoNi-POI: CoNi plus PAMPC's point-of-interest cost on the projected target (the image states
 # u_I, v_I, reference: image centre), camera fixed at 0 deg, no FOV constraints.
-# Tuning (by hand, issue 2): CoNi's tracking weights; image weight as COPA's (a larger one makes
-# the UAV tilt away from its reference, the conflict the paper describes).
+# Tuning (by hand, issue 2): CoNi's tracking weights. Image weight chosen for the paper's loss
+# RMSE + 5 mean_px/320 + fov + 50 fail on rotorpy random trials 0-2 (seed 0, 60 s):
+#   1e-4 (COPA's old value): 2-3 of 3 trials crash or go Out-of-Range (the centring pull makes
+#        the UAV tilt, the target leaves the body-fixed FOV, the pixel linearization far outside
+#        the image stalls the QP) -> loss > 30
+#   3e-5: 1 of 3 fails; 1e-5: 0 fail, all Out-of-FOV, median ~73 px, RMSE 0.2-0.3 m  <- kept
+# OSQP with a fixed rho = 0.2 (adaptive_rho off): in the same runs adaptive rho collapsed to
+# ~1e-4 after a bad warm start and then needed > 1000 iterations (19/80 fallbacks in a replayed
+# 0.8 s window; 0/80 with rho fixed at 0.2).
 method: coni-poi
 horizon: 20
 dt_s: 0.1
@@ -10,13 +17,13 @@ fixed_gimbal_angle_deg: 0.0
 image_cost: true
 fov_constraint: false
 depth_constraint: false
-tilt_constraint: true
+tilt_constraint: false
 Q:
   position: [10.0, 10.0, 20.0]
   velocity: [1.0, 1.0, 2.0]
   tilt: 5.0
   yaw: 0.0
-  image: [1.0e-4, 1.0e-4]
+  image: [1.0e-5, 1.0e-5]
 R:
   thrust: 0.1
   body_rate: [0.5, 0.5, 0.5]
@@ -28,6 +35,6 @@ osqp:
   check_termination: 5
   warm_starting: true
   polishing: false
-  adaptive_rho: true
+  adaptive_rho: false
   adaptive_rho_interval: 10
-  rho: 0.1
+  rho: 0.2

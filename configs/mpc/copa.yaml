@@ -5,9 +5,16 @@
 # weight until a 100 px offset costs about as much as 0.3 m of position error
 # (10 * 0.3^2 ~ 1e-4 * 100^2); then lowered the gimbal-angle weight (0.5 -> 0.01: with 0.5 the
 # camera lagged the target by ~17 px on a 1.5 m circle) and the yaw-rate / gimbal-rate weights,
-# comparing RMSE and median image distance in a pure-model closed loop with a moving UGV
-# (ZOH, v_x up to 10 m/s): 0.044 m RMSE, 3.6 px median. The rotorpy closed loop and the
-# optimisation of these numbers (Optuna) are the tuning issue's job.
+# comparing RMSE and median image distance in a pure-model closed loop with a moving UGV.
+# Rotorpy closed loop (issue 2, second pass), scenarios/random.yaml, trials 0-2 of seed 0, 60 s,
+# scored with the paper's loss RMSE + 5 mean_px/320 + fov + 50 fail:
+#   image 1e-4: median 15/5/14 px, RMSE 0.41/0.23/0.42 m
+#   image 3e-4: median 8.2/3.4/7.9 px, RMSE 0.39/0.22/0.37 m  (loss 0.59)
+#   image 1e-3: median 6.2/1.9/4.4 px, RMSE 0.42/0.22/0.40 m  (loss 0.57)  <- kept
+# tilt_constraint is off: the paper's OCP has none, and its envelope (|q_x|,|q_y| <=
+# sin(atan(a_max/g)/2), a_max = 3 m/s^2) is infeasible whenever the UGV's a_x and v*omega_z add
+# up to more than 3 m/s^2 (up to ~4.2 here), so its L1 slacks sat active for seconds, OSQP hit
+# its iteration cap on ~8 % of steps and the UAV lagged the target (RMSE 0.9 m vs 0.4 m without).
 method: copa
 horizon: 20
 dt_s: 0.1
@@ -15,13 +22,13 @@ gimbal: mpc
 image_cost: true
 fov_constraint: true
 depth_constraint: true
-tilt_constraint: true
+tilt_constraint: false
 Q:
   position: [10.0, 10.0, 20.0]
   velocity: [1.0, 1.0, 2.0]
   tilt: 5.0
   yaw: 0.0
-  image: [1.0e-4, 1.0e-4]
+  image: [1.0e-3, 1.0e-3]
   gimbal_angle: 0.01
 R:
   thrust: 0.1

@@ -143,6 +143,9 @@ class MPCConfig(StrictModel):
     max_shift_fallbacks: int = Field(
         5, ge=0, description="consecutive QP failures answered by the shifted plan before hover"
     )
+    hover_level_gain: float = Field(
+        3.0, ge=0.0, description="hover fallback: body rate (rad/s) per unit of tilt (sin of the "
+        "tilt angle) towards level")
     accept_max_iter: bool = Field(
         False, description="use an iterate that hit osqp max_iter instead of falling back"
     )

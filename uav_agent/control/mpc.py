@@ -24,6 +24,12 @@ Planned inputs are clipped into their (hard) box to remove ADMM's eps-level viol
 A cold start (first call, after reset or hover fallback) rolls hover out through the model and
 runs ``init_iterations`` SQP iterations (loose tolerances first).
 
+Robustness on the real plant: x0's quaternion is put in the warm start's hemisphere (q and -q
+are one attitude, the linearization is not sign-invariant; a measured relative yaw near 180 deg
+flips sign with noise and used to stall OSQP for tens of steps and end in a crash); the hover
+fallback levels the UAV (zero body rates would hold the tilt it had when the QP failed). The tilt
+rows are optional (``tilt_constraint``, off in the shipped configs: see configs/mpc/copa.yaml).
+
 Quaternions are wxyz (``common.model``).
 """
 
@@ -333,7 +339,8 @@ class MPCSolver:
         E = self._E
         self._l_step = np.where(np.isfinite(self._l), self._l * E, -inf)
         self._u_step = np.where(np.isfinite(self._u), self._u * E, inf)
-        self._depth_rows = self.r_soft + rows_per_stage * np.arange(H) + (self._depth_row or 0)
+        self._depth_rows = (self.r_soft + rows_per_stage * np.arange(H) + self._depth_row
+                            if self._depth_row is not None else np.zeros(0, dtype=np.int64))
         self._E_x0 = E[r_x0:r_x0 + NX]
         self._E_dyn = E[r_dyn:r_dyn + NX * H]
         self._E_depth = E[self._depth_rows]
@@ -673,6 +680,30 @@ class MPCSolver:
             l[self._depth_rows] = (self._depth_lb_base - out[:, L.o_d]) * self._E_depth
         return True
 
+    def hover_command(self, x0: np.ndarray) -> np.ndarray:
+        """Hover fallback command for the measured state x0: body rates that rotate the body z
+        axis towards N's z (proportional, gain ``hover_level_gain``, clipped to the rate limit;
+        no yaw rate), thrust g / cos(tilt) (clipped to the thrust box), gimbal still. With x0's
+        attitude unknown (non-finite) it is the level hover [g, 0, 0, 0, 0]. Zero body rates
+        alone would hold whatever tilt the UAV had when the QP failed and fly it away sideways
+        while sinking."""
+        u = self.u_hover.copy()
+        q = np.asarray(x0, dtype=float)[IX_Q]
+        nq = float(np.linalg.norm(q)) if np.isfinite(q).all() else 0.0
+        if nq < 1e-6:
+            return u
+        w, x, y, z = q / nq
+        # body z in N (third column of R_N_B) and N's z in B (third row of R_N_B)
+        b3_z = 1.0 - 2.0 * (x * x + y * y)
+        ez_B = np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), b3_z])
+        # rotation axis taking body z onto ez_B, in B: e3 x ez_B = (-ez_B[1], ez_B[0], 0)
+        k = self.cfg.hover_level_gain
+        rate = self.bounds.rate_max
+        u[1] = float(np.clip(-k * ez_B[1], -rate, rate))
+        u[2] = float(np.clip(k * ez_B[0], -rate, rate))
+        u[0] = float(np.clip(GRAVITY_MPS2 / max(b3_z, 0.5), self.bounds.thrust_min, self.bounds.thrust_max))
+        return u
+
     def _fallback(self, x0: np.ndarray, osqp_status: str, iters: int, elapsed_s: float | None) -> MPCSolution:
         H = self.H
         self._n_fail += 1
@@ -684,8 +715,9 @@ class MPCSolver:
             X = z[self.oX:self.oU].reshape(H + 1, NX).copy()
             U = np.clip(z[self.oU:self.oS].reshape(H, NU), self._u_lo, self._u_hi)
             return MPCSolution(X, U, STATUS_FALLBACK_SHIFT, osqp_status, iters, float("nan"))
-        # hover: level-thrust, zero rates, gimbal still; next call is a cold start
+        # hover: level the UAV (body rates towards level, thrust holding altitude), gimbal still;
+        # next call is a cold start
         self._z_prev = self._y_prev = None
-        U = np.tile(self.u_hover, (H, 1))
+        U = np.tile(self.hover_command(x0), (H, 1))
         X = np.tile(np.where(np.isfinite(x0), x0, 0.0), (H + 1, 1))
         return MPCSolution(X, U, STATUS_FALLBACK_HOVER, osqp_status, iters, float("nan"))
