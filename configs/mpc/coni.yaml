@@ -3,6 +3,8 @@
 # Tuning (by hand, issue 2): the same tracking weights as COPA so the comparison isolates the
 # perception terms; see copa.yaml for units. tilt_constraint off as in copa.yaml (the paper has
 # none; it is infeasible in the UGV's 3 m/s^2 + 3 m/s^2 manoeuvres).
+# Yaw: free (yaw_reference none). Facing the UGV (as CoNi-PID does) was measured worse for the
+# body-fixed camera: random trials 0-2 (seed 0, 60 s) visibility 0.7-0.93 -> 0.2-0.26.
 method: coni
 horizon: 20
 dt_s: 0.1

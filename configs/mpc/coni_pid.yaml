@@ -3,10 +3,15 @@
 # Tuning (by hand, issue 2): CoNi's tracking weights; kp set for a ~0.25 s closed-loop time
 # constant of the pitch error (well inside the 180 deg/s rate limit), small ki against a steady
 # lag on a circling target, kd with a 50 ms filter against measurement noise. tilt_constraint
-# off as in copa.yaml. On rotorpy the pitch error is small (median |v_I| ~11 px); the image
-# distance (~90 px) is the lateral u_I, which a pitch-only gimbal cannot correct (the CoNi body
-# MPC has no image state and no yaw objective).
+# off as in copa.yaml. With a free yaw the pitch error is small (median |v_I| ~11 px) but the
+# image distance (~90 px) is the lateral u_I, which a pitch-only gimbal cannot correct; so the
+# CoNi flight MPC of this baseline yaws toward the UGV (yaw_reference: face_target, yaw 5.0),
+# which puts the target in the gimbal's pitch plane: on random trials 0-2 (seed 0, 60 s) the
+# median image distance went 94/89/94 px -> 50/18/48 px and the visibility 0.90-0.96 -> 0.91-1.0.
+# (CoNi and CoNi-POI keep a free yaw: for their body-fixed camera facing the UGV was worse,
+# visibility 0.7-0.9 -> 0.2-0.25, see their files.)
 method: coni-pid
+yaw_reference: face_target
 horizon: 20
 dt_s: 0.1
 gimbal: pid
@@ -18,7 +23,7 @@ Q:
   position: [10.0, 10.0, 20.0]
   velocity: [1.0, 1.0, 2.0]
   tilt: 5.0
-  yaw: 0.0
+  yaw: 5.0
 R:
   thrust: 0.1
   body_rate: [0.5, 0.5, 0.5]

@@ -9,6 +9,8 @@
 # OSQP with a fixed rho = 0.2 (adaptive_rho off): in the same runs adaptive rho collapsed to
 # ~1e-4 after a bad warm start and then needed > 1000 iterations (19/80 fallbacks in a replayed
 # 0.8 s window; 0/80 with rho fixed at 0.2).
+# Yaw: free (yaw_reference none). Facing the UGV (as CoNi-PID does) was measured worse for the
+# body-fixed camera: random trials 0-2 (seed 0, 60 s) visibility 0.7-0.93 -> 0.2-0.26.
 method: coni-poi
 horizon: 20
 dt_s: 0.1

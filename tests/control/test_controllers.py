@@ -138,3 +138,39 @@ def test_ipopt_reference_matches_converged_rti(vehicle, params):
     assert info["success"], info
     assert np.allclose(sol.u[0], u_ip[0], atol=0.05), (sol.u[0], u_ip[0])
     assert np.allclose(sol.x[:, :3], x_ip[:, :3], atol=0.02)
+
+
+def test_face_target_yaw_reference_points_body_x_at_the_ugv(vehicle):
+    ctl = make_controller("coni-pid", REF, vehicle)
+    assert ctl.cfg.yaw_reference == "face_target"
+    x_ref = ctl.reference_horizon(3.0)
+    p = x_ref[:, 0:3]
+    from common.rotations import quat_to_rot
+
+    for k in range(x_ref.shape[0]):
+        x_B_in_N = quat_to_rot(x_ref[k, 6:10]) @ [1.0, 0.0, 0.0]
+        to_ugv = -p[k, :2] / np.linalg.norm(p[k, :2])
+        assert np.allclose(x_B_in_N[:2], to_ugv, atol=1e-9)
+    # a free-yaw method keeps the level, yaw-0 reference
+    assert np.allclose(make_controller("copa", REF, vehicle).reference_horizon(3.0)[:, 6:10], [1, 0, 0, 0])
+
+
+def test_coni_pid_turns_to_face_the_target_and_centres_it(vehicle, params):
+    # start facing away from the UGV: the pitch gimbal alone could not centre the target
+    yaw0 = math.atan2(1.0, -0.5) + math.pi
+    x0 = np.array([0.5, -1.0, 1.5, 0, 0, 0, math.cos(yaw0 / 2), 0, 0, math.sin(yaw0 / 2), 0, 0, 0.0])
+    ctl, xs, cmds = closed_loop("coni-pid", vehicle, params, 6.0, x0=x0)
+    assert np.hypot(xs[-50:, IX_UI], xs[-50:, IX_VI]).max() < 40.0
+
+
+def test_reference_quaternions_are_aligned_to_the_state_hemisphere():
+    from uav_agent.control.mpc import align_quaternion_reference
+
+    x_ref = np.zeros((4, 13))
+    yaw = np.array([3.0, 3.1, 3.2, 3.3])  # crosses yaw = pi, where a naive q_w changes sign
+    q = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
+    q[2:] *= -1.0  # canonicalized (w >= 0) quaternions flip at yaw = pi
+    x_ref[:, 6:10] = q
+    out = align_quaternion_reference(x_ref, q0=np.array([np.cos(1.5), 0, 0, np.sin(1.5)]))
+    assert np.all(np.sum(out[1:, 6:10] * out[:-1, 6:10], axis=1) > 0.9)
+    assert np.allclose(np.abs(out[:, 6:10]), np.abs(q))

@@ -30,13 +30,14 @@ NonNeg = Field(ge=0.0)
 
 
 class StateWeights(StrictModel):
-    """Diagonal of Q, per state group. Attitude: only the tilt components q_x, q_y of q_N_B are
-    weighted (reference: level, q = [1, 0, 0, 0]); yaw is left to the image cost unless ``yaw`` > 0."""
+    """Diagonal of Q, per state group. Attitude: the tilt components q_x, q_y of q_N_B (reference
+    level) and, with ``yaw`` > 0, q_w and q_z against the yaw reference (``MPCConfig.yaw_reference``;
+    (q_w, q_z) errors are ~ half the yaw error in rad)."""
 
     position: tuple[float, float, float] = Field((10.0, 10.0, 20.0), description="1/m^2")
     velocity: tuple[float, float, float] = Field((1.0, 1.0, 2.0), description="s^2/m^2")
     tilt: float = Field(5.0, ge=0.0, description="on q_x and q_y (dimensionless)")
-    yaw: float = Field(0.0, ge=0.0, description="on q_z (dimensionless)")
+    yaw: float = Field(0.0, ge=0.0, description="on q_w and q_z (dimensionless)")
     image: tuple[float, float] = Field((0.0, 0.0), description="on u_I, v_I, 1/px^2 (reference 0)")
     gimbal_angle: float = Field(0.0, ge=0.0, description="on theta, 1/rad^2 (reference 0)")
 
@@ -130,6 +131,9 @@ class MPCConfig(StrictModel):
         None, gt=0.0, description="None: min(g + accel_max, thrust_max of the vehicle)"
     )
     fixed_gimbal_angle_deg: float = Field(0.0, description="camera angle when gimbal == 'fixed'")
+    yaw_reference: Literal["none", "face_target"] = Field(
+        "none", description="'face_target': body x_B toward N's origin along the reference (the "
+        "pitch gimbal can then reach the target); 'none': yaw reference 0 in N")
 
     Q: StateWeights = StateWeights()
     R: ControlWeights = ControlWeights()

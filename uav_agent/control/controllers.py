@@ -139,11 +139,16 @@ class MPCController:
         return x0
 
     def reference_horizon(self, t_s: float) -> np.ndarray:
-        """x_ref (H+1, 13) at t_s + k dt: reference position/velocity, level, image centre, theta 0."""
+        """x_ref (H+1, 13) at t_s + k dt: reference position/velocity, level attitude (yawed toward
+        N's origin with ``yaw_reference: face_target``), image centre, theta 0."""
         p, v = self.reference.sample(t_s + self._tk)
         x_ref = self._x_ref.copy()
         x_ref[:, 0:3] = p
         x_ref[:, 3:6] = v
+        if self.cfg.yaw_reference == "face_target":
+            yaw = np.unwrap(np.arctan2(-p[:, 1], -p[:, 0]))
+            x_ref[:, IX_Q.start] = np.cos(yaw / 2.0)
+            x_ref[:, IX_Q.start + 3] = np.sin(yaw / 2.0)
         return x_ref
 
     def step(self, obs: Observation) -> Command:

@@ -63,6 +63,19 @@ _OSQP_MAX_ITER = int(SolverStatus.OSQP_MAX_ITER_REACHED)
 IX_QX, IX_QY = IX_Q.start + 1, IX_Q.start + 2
 
 
+def align_quaternion_reference(x_ref: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """x_ref (H+1, 13) with each reference quaternion in the hemisphere of its predecessor,
+    starting from q0 (wxyz): the quadratic cost on (q - q_ref) is then a yaw/tilt error, not the
+    distance between q and -q."""
+    out = np.array(x_ref, dtype=float)
+    q_prev = np.asarray(q0, dtype=float)
+    for k in range(out.shape[0]):
+        if float(np.dot(out[k, IX_Q], q_prev)) < 0.0:
+            out[k, IX_Q] = -out[k, IX_Q]
+        q_prev = out[k, IX_Q]
+    return out
+
+
 @dataclass
 class MPCSolution:
     """Result of one MPC call.
@@ -355,7 +368,7 @@ class MPCSolver:
         Q[0:3] = cfg.Q.position
         Q[3:6] = cfg.Q.velocity
         Q[IX_QX] = Q[IX_QY] = cfg.Q.tilt
-        Q[IX_Q.start + 3] = cfg.Q.yaw
+        Q[IX_Q.start] = Q[IX_Q.start + 3] = cfg.Q.yaw
         if cfg.image_cost:
             Q[IX_UI], Q[IX_VI] = cfg.Q.image
         Q[IX_THETA] = cfg.Q.gimbal_angle if cfg.gimbal == "mpc" else 0.0
@@ -569,6 +582,7 @@ class MPCSolver:
             q_ws = z_ws[self.oX + IX_Q.start:self.oX + IX_Q.stop]
             if float(np.dot(x0[IX_Q], q_ws)) < 0.0:
                 x0[IX_Q] = -x0[IX_Q]
+        x_ref = align_quaternion_reference(x_ref, x0[IX_Q])
         z_ws[self.oX:self.oX + NX] = x0
         # cost vector (scaled): only the state-reference part changes
         self._qs[self.oX:self.oU] = self._q_x_fac * x_ref.ravel()
