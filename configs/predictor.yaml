@@ -39,6 +39,7 @@ train:
   seed: 0
   windows_per_epoch: null      # null: every training window each epoch (paper)
   eval_batch_size: 2048
+  val_stride: 1                # validate on every n-th validation window
   num_threads: null            # torch default
 inference:
   clip_widen_fraction: 0.2     # clip to the training range widened 20 % per side

@@ -97,6 +97,10 @@ def run_bench(args) -> int:
 
         out["ipopt_step_ms"] = bench_ipopt(problems, n_steps=args.ipopt_steps, vehicle_path=args.vehicle)
         out["speedup_vs_ipopt_p50"] = out["ipopt_step_ms"]["p50"] / out["mpc_step_ms"]["p50"]
+    if "predictor" not in skip:
+        from uav_agent.prediction.tcn import bench_predictor
+
+        out["predictor_ms"] = bench_predictor(n=2000)
     if "ugv_link" not in skip:
         try:
             from ugv_agent.bench import bench_ugv_link

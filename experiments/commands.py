@@ -55,13 +55,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     f8.add_argument("--out", type=Path, required=True)
     _add_common(f8)
     f8.set_defaults(func=_run_figure8)
+    from experiments.ablation import register_ablation
+
+    register_ablation(exp_sub)
     exp.set_defaults(func=lambda a: (exp.print_help(), 2)[1])
 
     bench = sub.add_parser("bench", help="timing benchmarks (MPC step, IPOPT reference, sim real-time factor, ...)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--steps", type=int, default=3000, help="closed-loop MPC steps to time (>= 2000)")
     bench.add_argument("--ipopt-steps", type=int, default=200, help="IPOPT steps to time")
-    bench.add_argument("--skip", default="", help="comma-separated sections to skip (e.g. ipopt,ugv_link)")
+    bench.add_argument("--skip", default="", help="comma-separated sections to skip (ipopt, predictor, ugv_link)")
     bench.add_argument("--vehicle", default="vehicle.yaml")
     bench.add_argument("--sim-config", default="sim.yaml")
     bench.set_defaults(func=_run_bench)

@@ -30,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--epochs", type=int, default=None, help="most epochs (default: train.epochs = 500)")
     tr.add_argument("--windows-per-epoch", type=int, default=None,
                     help="training windows drawn per epoch (default: train.windows_per_epoch; None = all)")
+    tr.add_argument("--val-stride", type=int, default=None, help="validate on every n-th window (default: train.val_stride)")
     tr.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     tr.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: train.num_threads)")
     tr.add_argument("--seed", type=int, default=None, help="override train.seed")
@@ -84,6 +85,8 @@ def _train(args) -> int:
     upd = {}
     if args.windows_per_epoch is not None:
         upd["windows_per_epoch"] = args.windows_per_epoch
+    if args.val_stride is not None:
+        upd["val_stride"] = args.val_stride
     if args.threads is not None:
         upd["num_threads"] = args.threads
     if args.seed is not None:

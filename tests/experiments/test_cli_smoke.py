@@ -84,3 +84,4 @@ def test_bench_json_has_the_figures():
         assert out[key]["p50"] > 0 and out[key]["p99"] >= out[key]["p50"]
     assert out["mpc_step_ms"]["n"] >= 2000
     assert out["sim_realtime_factor"] > 0
+    assert out["predictor_ms"]["p50"] > 0

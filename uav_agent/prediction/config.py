@@ -154,6 +154,9 @@ class TrainConfig(StrictModel):
         None, ge=1, description="training windows drawn (without replacement) per epoch; None: all"
     )
     eval_batch_size: int = Field(2048, ge=1)
+    val_stride: int = Field(
+        1, ge=1, description="validate on every n-th validation window (stride-1 windows are strongly correlated)"
+    )
     num_threads: int | None = Field(None, ge=1, description="torch intra-op threads (None: torch's default)")
 
 

@@ -148,8 +148,8 @@ def train(dataset: Dataset, cfg: PredictorConfig, out_dir: str | Path | None = N
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr_max, weight_decay=tc.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=n_epochs, eta_min=tc.lr_min)
 
-    va_dev = Tensors(va.x.to(dev), va.y.to(dev))
-    zoh_val = zoh_loss(va, cfg)
+    va_dev = Tensors(va.x[:: tc.val_stride].to(dev), va.y[:: tc.val_stride].to(dev))
+    zoh_val = zoh_loss(va_dev, cfg)
     best = {"val": math.inf, "epoch": -1, "state": None}
     history: list[tuple[float, float, float]] = []
     n_train = tr.x.shape[0]
@@ -211,6 +211,7 @@ def train(dataset: Dataset, cfg: PredictorConfig, out_dir: str | Path | None = N
         "n_parameters": n_params,
         "seed": tc.seed,
         "windows_per_epoch": per_epoch,
+        "val_stride": tc.val_stride,
         "device": device,
         "data": dataset.info,
         "wall_s": wall,

@@ -1,0 +1,96 @@
+"""E_c(h), the block bootstrap, the simulated logs, the McNemar test of the ablation, the CLI."""
+
+import numpy as np
+import pytest
+
+from uav_agent.prediction.evaluate import block_bootstrap, ec_from_errors, squared_normalized_errors
+
+
+def test_ec_definition():
+    truth = np.zeros((100, 20, 2))
+    pred = truth.copy()
+    pred[..., 0] = 2.0  # a_x off by 2 = 1 sigma; omega_z exact
+    e = squared_normalized_errors(pred, truth, np.array([2.0, 0.5]))
+    assert np.allclose(ec_from_errors(e), 1.0)
+    assert np.allclose(ec_from_errors(squared_normalized_errors(truth, truth, [1.0, 1.0])), 0.0)
+
+
+def test_block_bootstrap_brackets_estimate():
+    r = np.random.default_rng(0)
+    e_a = r.exponential(1.0, (2000, 3))
+    e_b = 2.0 * e_a
+    ba, bb = block_bootstrap(e_a, e_b, block=50, n_boot=300, seed=1)
+    est = ec_from_errors(e_a)
+    lo, hi = np.percentile(ba, [2.5, 97.5], axis=0)
+    assert np.all(lo < est) and np.all(est < hi)
+    assert np.allclose(bb / ba, np.sqrt(2.0))  # paired resamples
+
+
+def test_record_sim_log_is_readable(sim_log_path):
+    from uav_agent.prediction.data import read_log
+
+    text = sim_log_path.read_text().splitlines()
+    assert text[0].startswith("t,v_x,a_x,omega_z,") and "a_x_true" in text[0]
+    log = read_log(sim_log_path)
+    seg = log.segments[0]
+    assert np.allclose(np.diff(seg["t"]), 0.02, atol=1e-6)
+    # the estimator's a_x follows the truth (noisy and lagged, not unrelated)
+    assert np.corrcoef(seg["a_x"], seg["a_x_true"])[0, 1] > 0.8
+    assert np.corrcoef(seg["omega_z"], seg["omega_z_true"])[0, 1] > 0.95
+
+
+def test_command_profile_switching():
+    from uav_agent.prediction.config import load_predictor_config
+    from uav_agent.prediction.simlog import command_profile
+
+    prof = load_predictor_config().record_sim.profiles["periodic10"]
+    s, w, sw = command_profile(prof, 60.0, 0.01, np.random.default_rng(0), 10.0)
+    assert np.allclose(sw, np.arange(0, 60, 10.0))
+    assert len(np.unique(s)) == 6  # steps only
+
+
+def test_mcnemar_matches_paper():
+    from experiments.ablation import mcnemar
+
+    chi2, p = mcnemar(16, 5)
+    assert chi2 == pytest.approx(4.762, abs=1e-3) and p == pytest.approx(0.029, abs=1e-3)
+    assert mcnemar(0, 0) == (0.0, 1.0)
+
+
+def test_cli_registers_predictor_commands():
+    import argparse
+
+    from uav_agent.cli import register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers(dest="command"))
+    a = parser.parse_args(["predictor", "train", "--data", "x.csv", "--out", "d", "--epochs", "3", "--device", "cpu"])
+    assert a.epochs == 3 and callable(a.func)
+    a = parser.parse_args(["predictor", "eval", "--log", "a.csv", "--log", "b.csv", "--out", "d"])
+    assert [str(p) for p in a.log] == ["a.csv", "b.csv"]
+    a = parser.parse_args(["predictor", "record-sim", "--minutes", "1", "--seed", "2", "--out", "f.csv"])
+    assert a.minutes == 1.0 and callable(a.func)
+
+
+def test_ablation_command_and_pairing():
+    import argparse
+
+    from experiments.ablation import build_jobs, motion_changes, register_ablation, summarize
+
+    parser = argparse.ArgumentParser()
+    register_ablation(parser.add_subparsers())
+    a = parser.parse_args(["ablation", "--trials", "3", "--seed", "4", "--out", "o", "--duration", "20"])
+    jobs = build_jobs(a)
+    assert [(j.trial, j.predictor) for j in jobs[:2]] == [(0, "zoh"), (0, "tcn")]
+    assert jobs[0].scenario == jobs[1].scenario and jobs[0].scenario != jobs[2].scenario
+    assert jobs[0].scenario["duration_s"] == 20.0
+    assert motion_changes([(0, 1.0, 0.5), (10, 12.0, -2.0)], 10.0, 1.0) == [(10.0, 9.0, 1.5)]
+    rows = []
+    for t, (z, c) in enumerate([("success", "success"), ("out_of_fov", "success"), ("success", "out_of_range")]):
+        for p, o in (("zoh", z), ("tcn", c)):
+            rows.append({"trial": t, "predictor": p, "outcome": o, "rmse_m": 0.3, "max_error_m": 0.7,
+                         "visibility_rate": 1.0, "controller_ms_p50": 1.0, "events": []})
+    s = summarize(rows)
+    assert (s["trials"], s["zoh_successes"], s["tcn_successes"]) == (3, 2, 2)
+    assert (s["discordant_favor_tcn"], s["discordant_favor_zoh"]) == (1, 1)
+    assert s["exceedance_rate"]["zoh"]["0.6"] == 1.0

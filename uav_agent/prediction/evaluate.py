@@ -1,0 +1,155 @@
+"""``copa predictor eval``: the paper's combined normalized prediction error E_c(h).
+
+For lead time h (0.1 .. 2.0 s) over the N_s prediction times i of held-out logs:
+
+    E_c(h) = sqrt( 1/N_s sum_i [ ((a_hat_i(h) - a_i(h)) / sigma_a)^2 + ((w_hat_i(h) - w_i(h)) / sigma_w)^2 ] )
+
+Ground truth a_i(h), w_i(h): the zero-phase low-passed log signals (the training targets; on a
+real UGV nothing better exists); sigma_a, sigma_w: their standard deviations over the evaluation
+data. TCN: the deployed path (buffer of the log's estimator output, network, inverse transform,
+clipping) at every frame with a full window and a full 2 s future; ZOH: the latest frame held.
+Both see the same inputs.
+
+95 % confidence intervals: paired circular moving-block bootstrap over prediction times
+(``eval.block_s`` blocks, ``eval.bootstrap_samples`` resamples, the same resample for TCN and
+ZOH), percentile intervals; also for ``reduction_at_2s`` = 1 - E_c,TCN(2 s) / E_c,ZOH(2 s).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from uav_agent.prediction.config import PredictorConfig
+from uav_agent.prediction.data import make_windows, read_log
+
+
+def squared_normalized_errors(pred: np.ndarray, truth: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """(n, H) sum over the two channels of ((pred - truth) / sigma)^2; pred, truth (n, H, 2)."""
+    return (((pred - truth) / np.asarray(sigma)) ** 2).sum(axis=2)
+
+
+def ec_from_errors(e: np.ndarray) -> np.ndarray:
+    """E_c(h) (H,) from squared normalized errors (n, H)."""
+    return np.sqrt(e.mean(axis=0))
+
+
+def block_bootstrap(e_a: np.ndarray, e_b: np.ndarray, block: int, n_boot: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Paired circular moving-block bootstrap of E_c: (n_boot, H) for each of e_a, e_b (n, H)."""
+    n = e_a.shape[0]
+    block = int(max(1, min(block, n)))
+    n_blocks = int(math.ceil(n / block))
+
+    def block_sums(e):
+        ext = np.concatenate([e, e[: block - 1]], axis=0)
+        c = np.concatenate([np.zeros((1, e.shape[1])), np.cumsum(ext, axis=0)], axis=0)
+        return c[block:] - c[:-block]  # (n, H): sum of the circular block starting at i
+
+    sa, sb = block_sums(e_a), block_sums(e_b)
+    rng = np.random.default_rng(seed)
+    starts = rng.integers(0, n, size=(n_boot, n_blocks))
+    count = n_blocks * block
+    ba = np.sqrt(sa[starts].sum(axis=1) / count)
+    bb = np.sqrt(sb[starts].sum(axis=1) / count)
+    return ba, bb
+
+
+def evaluate_logs(log_paths, model_path=None, cfg: PredictorConfig | None = None, bootstrap: int | None = None) -> dict:
+    """The summary dict of ``run_eval`` (no files written)."""
+    from uav_agent.prediction.tcn import DEFAULT_MODEL_PATH, LoadedModel
+
+    cfg = cfg or PredictorConfig()
+    model = LoadedModel(model_path or DEFAULT_MODEL_PATH, backend="numpy")
+    mcfg = model.cfg  # window and preprocessing as trained
+    mcfg = mcfg.model_copy(update={"log": cfg.log})
+    xs, ys = [], []
+    n_frames = 0
+    for p in log_paths:
+        log = read_log(p, cfg.log, mcfg.window)
+        w = make_windows(log, mcfg)
+        if len(w) == 0:
+            raise ValueError(f"{p}: too short for one window with a 2 s future")
+        xs.append(w.x)
+        ys.append(w.y)
+        n_frames += log.frames
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    # sigma of the ground truth over the evaluation data: the filtered signals at the target times
+    sigma = y.reshape(-1, y.shape[2]).std(axis=0)
+    y_tcn = model.predict(x)
+    y_zoh = np.repeat(x[:, -1:, :], y.shape[1], axis=1)
+    e_tcn = squared_normalized_errors(y_tcn, y, sigma)
+    e_zoh = squared_normalized_errors(y_zoh, y, sigma)
+    ec_tcn, ec_zoh = ec_from_errors(e_tcn), ec_from_errors(e_zoh)
+    ev = cfg.eval
+    n_boot = int(bootstrap or ev.bootstrap_samples)
+    block = int(round(ev.block_s * mcfg.window.frame_rate_hz))
+    bt, bz = block_bootstrap(e_tcn, e_zoh, block, n_boot, ev.seed)
+    a = (1.0 - ev.confidence) / 2.0
+    q = [100 * a, 100 * (1 - a)]
+    ci_t = np.percentile(bt, q, axis=0).T
+    ci_z = np.percentile(bz, q, axis=0).T
+    red_boot = 1.0 - bt[:, -1] / bz[:, -1]
+    per_channel = {}
+    for ci, name in enumerate(("a_x", "omega_z")):
+        per_channel[name] = {
+            "tcn_rmse": np.sqrt(((y_tcn[:, :, ci] - y[:, :, ci]) ** 2).mean(axis=0)).tolist(),
+            "zoh_rmse": np.sqrt(((y_zoh[:, :, ci] - y[:, :, ci]) ** 2).mean(axis=0)).tolist(),
+        }
+    return {
+        "horizons_s": list(mcfg.window.horizons_s),
+        "tcn": ec_tcn.tolist(),
+        "zoh": ec_zoh.tolist(),
+        "tcn_ci95": ci_t.tolist(),
+        "zoh_ci95": ci_z.tolist(),
+        "reduction_at_2s": float(1.0 - ec_tcn[-1] / ec_zoh[-1]),
+        "reduction_at_2s_ci95": np.percentile(red_boot, q).tolist(),
+        "reduction": (1.0 - ec_tcn / ec_zoh).tolist(),
+        "sigma": {"a_x": float(sigma[0]), "omega_z": float(sigma[1])},
+        "per_channel_rmse": per_channel,
+        "n_samples": int(x.shape[0]),
+        "frames": int(n_frames),
+        "logs": [str(p) for p in log_paths],
+        "model": model.path,
+        "bootstrap": {"samples": n_boot, "block_s": ev.block_s, "confidence": ev.confidence, "seed": ev.seed},
+    }
+
+
+def run_eval(log_paths, out: str | Path, model_path=None, cfg: PredictorConfig | None = None,
+             bootstrap: int | None = None) -> dict:
+    """Evaluate; write ``out/summary.json`` and ``out/ec.png``; return the summary."""
+    from experiments.summary import write_json
+
+    if isinstance(log_paths, (str, Path)):
+        log_paths = [log_paths]
+    summary = evaluate_logs(log_paths, model_path, cfg, bootstrap)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "summary.json", summary)
+    plot_ec(summary, out / "ec.png")
+    return summary
+
+
+def plot_ec(summary: dict, path: Path) -> Path:
+    """E_c(h) of TCN and ZOH with their bootstrap bands (the paper's Fig. real-world (b))."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h = np.asarray(summary["horizons_s"])
+    fig, ax = plt.subplots(figsize=(5.0, 3.4), constrained_layout=True)
+    for key, color, label in (("zoh", "tab:blue", "ZOH"), ("tcn", "tab:red", "TCN")):
+        ci = np.asarray(summary[f"{key}_ci95"])
+        ax.plot(h, summary[key], color=color, label=label, lw=1.8)
+        ax.fill_between(h, ci[:, 0], ci[:, 1], color=color, alpha=0.2, lw=0)
+    ax.set_xlabel("prediction lead time h (s)")
+    ax.set_ylabel(r"$E_c(h)$")
+    red = summary["reduction_at_2s"]
+    ax.set_title(f"combined normalized error; TCN {100 * red:.1f} % lower at 2 s", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
