@@ -150,7 +150,8 @@ def test_face_target_yaw_reference_points_body_x_at_the_ugv(vehicle):
     for k in range(x_ref.shape[0]):
         x_B_in_N = quat_to_rot(x_ref[k, 6:10]) @ [1.0, 0.0, 0.0]
         to_ugv = -p[k, :2] / np.linalg.norm(p[k, :2])
-        assert np.allclose(x_B_in_N[:2], to_ugv, atol=1e-9)
+        # the UGV lies on the body x axis, ahead or behind (the pitch gimbal looks both ways)
+        assert abs(np.dot(x_B_in_N[:2], to_ugv)) == pytest.approx(1.0, abs=1e-9)
     # a free-yaw method keeps the level, yaw-0 reference
     assert np.allclose(make_controller("copa", REF, vehicle).reference_horizon(3.0)[:, 6:10], [1, 0, 0, 0])
 
@@ -174,3 +175,15 @@ def test_reference_quaternions_are_aligned_to_the_state_hemisphere():
     out = align_quaternion_reference(x_ref, q0=np.array([np.cos(1.5), 0, 0, np.sin(1.5)]))
     assert np.all(np.sum(out[1:, 6:10] * out[:-1, 6:10], axis=1) > 0.9)
     assert np.allclose(np.abs(out[:, 6:10]), np.abs(q))
+
+
+def test_face_target_yaw_keeps_heading_when_passing_over_the_target():
+    from uav_agent.control.controllers import face_target_yaw
+
+    # fly along +x_N straight over the UGV: the bearing flips by 180 deg at the crossing
+    xs = np.linspace(-2.0, 2.0, 41)
+    yaw = face_target_yaw(np.stack([xs, np.zeros_like(xs)], axis=1), yaw0=0.1, min_distance_m=0.3)
+    assert np.allclose(yaw, 0.0, atol=1e-12)  # faces along the track throughout, no 180 deg turn
+    # off to the side the reference turns with the bearing, continuously
+    yaw = face_target_yaw(np.stack([xs, np.full_like(xs, 1.0)], axis=1), yaw0=0.0, min_distance_m=0.3)
+    assert np.max(np.abs(np.diff(yaw))) < 0.2

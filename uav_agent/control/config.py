@@ -134,6 +134,8 @@ class MPCConfig(StrictModel):
     yaw_reference: Literal["none", "face_target"] = Field(
         "none", description="'face_target': body x_B toward N's origin along the reference (the "
         "pitch gimbal can then reach the target); 'none': yaw reference 0 in N")
+    yaw_reference_min_distance_m: float = Field(
+        0.3, gt=0.0, description="face_target: closer than this horizontally, the yaw is held")
 
     Q: StateWeights = StateWeights()
     R: ControlWeights = ControlWeights()

@@ -31,6 +31,30 @@ from uav_agent.prediction.zoh import ZOHPredictor
 METHODS = ("copa", "coni", "coni-poi", "coni-pid")
 
 
+def yaw_of(q: np.ndarray) -> float:
+    """Yaw (rad) of a wxyz quaternion (z-y-x Euler)."""
+    w, x, y, z = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def face_target_yaw(p_B_in_N_xy: np.ndarray, yaw0: float, min_distance_m: float) -> np.ndarray:
+    """Yaw references (K,) that put N's origin in the x_B-z_B plane (the pitch gimbal's plane).
+
+    The target may lie ahead or behind (the gimbal pitches both ways), so each reference takes
+    the bearing's axis nearest the previous yaw, starting from yaw0: passing over the target then
+    keeps the heading instead of asking for a 180 deg turn. Closer than min_distance_m (the
+    bearing is undefined over the target) the previous yaw is held.
+    """
+    out = np.empty(p_B_in_N_xy.shape[0])
+    prev = float(yaw0)
+    for k, (px, py) in enumerate(p_B_in_N_xy):
+        if px * px + py * py >= min_distance_m * min_distance_m:
+            bearing = math.atan2(-py, -px)
+            prev += (bearing - prev + math.pi / 2.0) % math.pi - math.pi / 2.0
+        out[k] = prev
+    return out
+
+
 class GimbalPID:
     """Visual-servo PID on the gimbal pitch (CoNi-PID).
 
@@ -138,7 +162,7 @@ class MPCController:
         x0[IX_VI] = np.clip(x0[IX_VI], -clip, clip)
         return x0
 
-    def reference_horizon(self, t_s: float) -> np.ndarray:
+    def reference_horizon(self, t_s: float, q_N_B: np.ndarray | None = None) -> np.ndarray:
         """x_ref (H+1, 13) at t_s + k dt: reference position/velocity, level attitude (yawed toward
         N's origin with ``yaw_reference: face_target``), image centre, theta 0."""
         p, v = self.reference.sample(t_s + self._tk)
@@ -146,14 +170,15 @@ class MPCController:
         x_ref[:, 0:3] = p
         x_ref[:, 3:6] = v
         if self.cfg.yaw_reference == "face_target":
-            yaw = np.unwrap(np.arctan2(-p[:, 1], -p[:, 0]))
+            yaw0 = 0.0 if q_N_B is None else yaw_of(q_N_B)
+            yaw = face_target_yaw(p[:, :2], yaw0, self.cfg.yaw_reference_min_distance_m)
             x_ref[:, IX_Q.start] = np.cos(yaw / 2.0)
             x_ref[:, IX_Q.start + 3] = np.sin(yaw / 2.0)
         return x_ref
 
     def step(self, obs: Observation) -> Command:
         x0 = self.build_x0(obs)
-        x_ref = self.reference_horizon(obs.t_s)
+        x_ref = self.reference_horizon(obs.t_s, x0[IX_Q])
         psi = self.predictor.predict(obs.ugv_history, obs.t_s)
         elapsed = None if self._t_last is None else obs.t_s - self._t_last
         if self.record:
