@@ -7,7 +7,7 @@ from pathlib import Path
 
 from common.config import load_vehicle
 from experiments import plots
-from experiments.paper import COMPARE, METHOD_LABELS
+from experiments.paper import COMPARE, COMPARE_NOTES, METHOD_LABELS
 from experiments.runner import run_parallel
 from experiments.summary import fmt, method_summary, write_json, write_rows_csv
 from experiments.trial import TrialJob, describe, run_job
@@ -78,7 +78,9 @@ def report(summary: dict, methods: list[str], args) -> str:
         )
     lines += [
         "",
-        "RMSE excludes Out-of-Range trials (as the paper); image distances pool all visible frames.",
+        "RMSE excludes Out-of-Range trials (as the paper); image distances pool all visible frames;",
+        "'failed' trials (the UAV crashed or a state went non-finite) count in none of the three columns.",
+        *COMPARE_NOTES,
         "Weights: `configs/mpc/*.yaml` (hand-tuned; see the comments there).",
         "",
         "Figures: `image_scatter.png`, `rmse_distribution.png`, `outcomes.png`.",

@@ -5,8 +5,11 @@ COMPARE = {
     "copa": {"successes": 30, "median_image_distance_px": 9.0},
     "coni": {"successes": 2, "median_image_distance_px": 303.0},
     "coni-poi": {"successes": 0, "median_image_distance_px": 303.0},
-    "coni-pid": {"successes": 27, "median_image_distance_px": 71.0},
+    "coni-pid": {"successes": 10, "median_image_distance_px": 71.0},
 }
+# The paper's text also says "Compared with CoNi-PID, COPA completes three additional trials"
+# (27/30), contradicting the outcome breakdown's 10 successes; reports quote the breakdown.
+COMPARE_NOTES = ["Paper, CoNi-PID: the outcome breakdown gives 10 successes; its RMSE paragraph implies 27."]
 
 # Table "Quantitative performance comparison": (rmse_m, visibility_%, mean_px, std_px); None = Out-of-Range.
 FIGURE8 = {

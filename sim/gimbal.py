@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from common.config import GimbalConfig
+from common.mathutil import clamp
 from sim.config import GimbalServoConfig
 
 
@@ -22,7 +23,7 @@ class GimbalServo:
     def __init__(self, gimbal: GimbalConfig, servo: GimbalServoConfig, angle0_rad: float = 0.0):
         self.gimbal = gimbal
         self.servo = servo
-        self.angle_rad = float(np.clip(angle0_rad, gimbal.angle_min, gimbal.angle_max))
+        self.angle_rad = clamp(float(angle0_rad), gimbal.angle_min, gimbal.angle_max)
         self.rate_rad_s = 0.0
         self.rate_cmd_rad_s = 0.0
 
@@ -31,7 +32,7 @@ class GimbalServo:
         r = float(rate_rad_s)
         if not math.isfinite(r):
             r = 0.0
-        self.rate_cmd_rad_s = float(np.clip(r, -self.gimbal.rate_max, self.gimbal.rate_max))
+        self.rate_cmd_rad_s = clamp(float(r), -self.gimbal.rate_max, self.gimbal.rate_max)
 
     def step(self, dt_s: float) -> float:
         """Advance dt_s (s); returns the new angle (rad). Exact first-order rate response; the angle
@@ -49,5 +50,5 @@ class GimbalServo:
             angle, r1 = hi, min(r1, 0.0)
         elif angle <= lo:
             angle, r1 = lo, max(r1, 0.0)
-        self.angle_rad, self.rate_rad_s = angle, float(np.clip(r1, -self.gimbal.rate_max, self.gimbal.rate_max))
+        self.angle_rad, self.rate_rad_s = angle, clamp(float(r1), -self.gimbal.rate_max, self.gimbal.rate_max)
         return self.angle_rad

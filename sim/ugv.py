@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from common.config import UGVConfig
+from common.mathutil import clamp
 from sim.config import EncoderNoiseConfig
 
 
@@ -76,7 +77,7 @@ class UGVPlant:
         p0 = np.asarray(p0_in_W, dtype=float).ravel()
         if p0.shape[0] not in (2, 3):
             raise ValueError(f"p0_in_W must have 2 or 3 elements, got {p0.shape}")
-        v0 = float(np.clip(v0_m_s, -cfg.speed_max_m_s, cfg.speed_max_m_s))
+        v0 = clamp(float(v0_m_s), -cfg.speed_max_m_s, cfg.speed_max_m_s)
         lim = yaw_rate_limit(cfg, v0)
         self.state = UGVState(
             t_s=0.0,
@@ -84,7 +85,7 @@ class UGVPlant:
             yaw_rad=float(yaw0_rad),
             v_x=v0,
             a_x=0.0,
-            omega_z=float(np.clip(omega0_rad_s, -lim, lim)),
+            omega_z=clamp(float(omega0_rad_s), -lim, lim),
         )
         self._speed_cmd = v0
         self._yaw_rate_cmd = self.state.omega_z
@@ -99,8 +100,8 @@ class UGVPlant:
         if not (math.isfinite(speed_m_s) and math.isfinite(yaw_rate_rad_s)):
             raise ValueError(f"non-finite UGV command ({speed_m_s}, {yaw_rate_rad_s})")
         c = self.cfg
-        self._speed_cmd = float(np.clip(speed_m_s, -c.speed_max_m_s, c.speed_max_m_s))
-        self._yaw_rate_cmd = float(np.clip(yaw_rate_rad_s, -c.yaw_rate_max_rad_s, c.yaw_rate_max_rad_s))
+        self._speed_cmd = clamp(float(speed_m_s), -c.speed_max_m_s, c.speed_max_m_s)
+        self._yaw_rate_cmd = clamp(float(yaw_rate_rad_s), -c.yaw_rate_max_rad_s, c.yaw_rate_max_rad_s)
 
     def step(self, dt_s: float) -> UGVState:
         """Advance by dt_s (s): exact first-order responses, then the acceleration limits; the

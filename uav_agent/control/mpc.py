@@ -46,6 +46,7 @@ from osqp.interface import SolverStatus
 import scipy.sparse as sp
 
 from common.config import GRAVITY_MPS2, VehicleConfig
+from common.mathutil import clamp
 from common.model import (
     IX_Q, IX_THETA, IX_UI, IX_VI, NU, NX, ActivePerceptionModel, ModelParams, consistent_image_state,
 )
@@ -68,11 +69,11 @@ def align_quaternion_reference(x_ref: np.ndarray, q0: np.ndarray) -> np.ndarray:
     starting from q0 (wxyz): the quadratic cost on (q - q_ref) is then a yaw/tilt error, not the
     distance between q and -q."""
     out = np.array(x_ref, dtype=float)
-    q_prev = np.asarray(q0, dtype=float)
-    for k in range(out.shape[0]):
-        if float(np.dot(out[k, IX_Q], q_prev)) < 0.0:
-            out[k, IX_Q] = -out[k, IX_Q]
-        q_prev = out[k, IX_Q]
+    q = out[:, IX_Q]
+    # sign of each quaternion relative to its (raw) predecessor, chained from q0
+    dots = np.einsum("ij,ij->i", q, np.vstack([np.asarray(q0, dtype=float)[None, :], q[:-1]]))
+    signs = np.cumprod(np.where(dots < 0.0, -1.0, 1.0))
+    out[:, IX_Q] = q * signs[:, None]
     return out
 
 
@@ -447,7 +448,7 @@ class MPCSolver:
             q_typ = np.abs(2.0 * np.concatenate([self._Qdiag_all.ravel() * 2.0, np.tile(self._Rd * self.u_hover, self.H),
                                                  np.tile(self._slack_l1, self.H)])) * D * c
             gamma = max(mean_p, float(q_typ.max()), 1e-4)
-            c = c * float(np.clip(1.0 / gamma, 1e-4, 1e4))
+            c = c * clamp(float(1.0 / gamma), 1e-4, 1e4)
         self._D, self._E, self._c = D, E, c
 
     def _P_diag(self) -> np.ndarray:
@@ -713,9 +714,9 @@ class MPCSolver:
         # rotation axis taking body z onto ez_B, in B: e3 x ez_B = (-ez_B[1], ez_B[0], 0)
         k = self.cfg.hover_level_gain
         rate = self.bounds.rate_max
-        u[1] = float(np.clip(-k * ez_B[1], -rate, rate))
-        u[2] = float(np.clip(k * ez_B[0], -rate, rate))
-        u[0] = float(np.clip(GRAVITY_MPS2 / max(b3_z, 0.5), self.bounds.thrust_min, self.bounds.thrust_max))
+        u[1] = clamp(float(-k * ez_B[1]), -rate, rate)
+        u[2] = clamp(float(k * ez_B[0]), -rate, rate)
+        u[0] = clamp(float(GRAVITY_MPS2 / max(b3_z, 0.5)), self.bounds.thrust_min, self.bounds.thrust_max)
         return u
 
     def _fallback(self, x0: np.ndarray, osqp_status: str, iters: int, elapsed_s: float | None) -> MPCSolution:
