@@ -73,7 +73,7 @@ def report(summary: dict, methods: list[str], args) -> str:
         p = COMPARE.get(m, {})
         lines.append(
             f"| {METHOD_LABELS.get(m, m)} | {s['successes']}/{s['trials']} | {s['out_of_fov']} | {s['out_of_range']} | "
-            f"{fmt(s['rmse_mean_m'])} | {fmt(s['visibility_rate'], '.3f')} | {fmt(s['median_image_distance_px'], '.0f')} | "
+            f"{fmt(s['rmse_mean_m'])} | {fmt(100 * s['visibility_rate'] if s['visibility_rate'] is not None else None, '.3f')} % | {fmt(s['median_image_distance_px'], '.0f')} | "
             f"{fmt(s['mean_image_distance_px'], '.0f')} | {p.get('successes', '---')}/30 | {fmt(p.get('median_image_distance_px'), '.0f')} |"
         )
     lines += [
