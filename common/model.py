@@ -18,6 +18,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from common.camera import project_point
 from common.config import GRAVITY_MPS2, CameraConfig, GimbalConfig
 from common.rotations import R_C_B as np_R_C_B
 from common.rotations import quat_to_rot as np_quat_to_rot
@@ -244,9 +245,7 @@ class ActivePerceptionModel:
 def consistent_image_state(x: np.ndarray, params: ModelParams) -> np.ndarray:
     """Copy of x (13,) with (u_I, v_I) set to the projection of its pose."""
     x = np.array(x, dtype=float)
-    p_N_in_C = target_in_camera_np(x, params)
-    x[IX_UI] = params.fx_px * p_N_in_C[0] / p_N_in_C[2]
-    x[IX_VI] = params.fy_px * p_N_in_C[1] / p_N_in_C[2]
+    x[IX_UI], x[IX_VI] = project_point(target_in_camera_np(x, params), params.fx_px, params.fy_px)
     return x
 
 

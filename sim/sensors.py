@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.camera import Camera
+from common.camera import Camera, project_point
 from common.config import VehicleConfig
 from common.interfaces import Observation, UGVMotion
 from common.model import IX_P, IX_Q, IX_THETA, IX_UI, IX_V, IX_VI, NX, ModelParams, target_in_camera_np
@@ -69,8 +69,7 @@ def relative_state(
     x[IX_P], x[IX_V], x[IX_Q], x[IX_THETA] = p, v, q, gimbal_angle_rad
     p_C = target_in_camera_np(x, params)
     if p_C[2] > 1e-9:
-        x[IX_UI] = params.fx_px * p_C[0] / p_C[2]
-        x[IX_VI] = params.fy_px * p_C[1] / p_C[2]
+        x[IX_UI], x[IX_VI] = project_point(p_C, params.fx_px, params.fy_px)
     else:
         x[IX_UI] = x[IX_VI] = math.nan
     return x, p_C
