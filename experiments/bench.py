@@ -8,15 +8,7 @@ import os
 import sys
 import time
 
-import numpy as np
-
-
-def _pct(samples, qs=(50, 99)) -> dict:
-    a = np.asarray(samples, dtype=float)
-    out = {f"p{q}": float(np.percentile(a, q)) for q in qs}
-    out["n"] = int(a.size)
-    out["mean"] = float(a.mean())
-    return out
+from uav_agent.control.bench import pin_to_one_core, summarize_ms
 
 
 class _TimingRecorder:
@@ -42,15 +34,6 @@ class _TimingRecorder:
         return cmd
 
 
-def pin_to_one_core() -> int | None:
-    """Run on a single CPU (the benchmark's 'one core'); returns it, or None where unsupported."""
-    if not hasattr(os, "sched_setaffinity"):
-        return None
-    cpu = sorted(os.sched_getaffinity(0))[-1]
-    os.sched_setaffinity(0, {cpu})
-    return cpu
-
-
 def bench_closed_loop(steps: int, vehicle_path: str, sim_path: str) -> tuple[dict, list]:
     """COPA on the demo scenario for ``steps`` controller steps; returns (figures, MPC problems seen)."""
     from common.config import load_vehicle
@@ -74,8 +57,8 @@ def bench_closed_loop(steps: int, vehicle_path: str, sim_path: str) -> tuple[dic
     wall = time.perf_counter() - t0
     rec = holder["rec"]
     figures = {
-        "mpc_step_ms": _pct(rec.total_ms),
-        "mpc_split_ms": {k: _pct(v) for k, v in rec.split_ms.items() if k != "total"},
+        "mpc_step_ms": summarize_ms(rec.total_ms),
+        "mpc_split_ms": {k: summarize_ms(v) for k, v in rec.split_ms.items() if k != "total"},
         "sim_realtime_factor": result.metrics.duration_s / wall,
         "closed_loop_outcome": result.metrics.outcome.value,
         "closed_loop_status_counts": dict(result.status_counts),
