@@ -63,15 +63,15 @@ def load_config(path: str | Path, model: type[M]) -> M:
     return parse_config(load_yaml(p), model, str(p))
 
 
-def resolve_config_path(path: str | Path) -> Path:
-    """A path as given, or relative to ``configs/`` when it does not exist as given."""
+def resolve_config_path(path: str | Path, base: Path = CONFIG_DIR, what: str = "configuration file") -> Path:
+    """A path as given, or relative to ``base`` (default ``configs/``) when it does not exist as given."""
     p = Path(path)
     if p.exists():
         return p
-    alt = CONFIG_DIR / p
+    alt = base / p
     if alt.exists():
         return alt
-    raise ConfigError(f"configuration file not found: {path}")
+    raise ConfigError(f"{what} not found: {path}")
 
 
 # --------------------------------------------------------------------------------------------

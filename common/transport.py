@@ -29,12 +29,11 @@ import threading
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Callable, Generic, Literal, TypeVar
 
 from pydantic import Field, model_validator
 
-from common.config import StrictModel
+from common.config import REPO_ROOT, StrictModel, resolve_config_path
 from common.messages import DecodeError, Message, bulk_data, decode_bulk, encode_bulk  # noqa: F401
 from common.topics import QoS, Topic, check_id, liveliness_key
 
@@ -595,23 +594,15 @@ class InMemoryTransport(Transport):
 # --------------------------------------------------------------------------------------------
 
 
-def _resolve(path: str) -> Path:
-    p = Path(path)
-    if p.exists():
-        return p
-    from common.config import REPO_ROOT
-
-    alt = REPO_ROOT / p
-    if alt.exists():
-        return alt
-    raise FileNotFoundError(f"zenoh config file not found: {path}")
-
-
 def zenoh_config(cfg: TransportConfig):
     """Build a ``zenoh.Config`` from a ``TransportConfig`` (file first, fields on top)."""
     import zenoh
 
-    zc = zenoh.Config.from_file(str(_resolve(cfg.zenoh_config_file))) if cfg.zenoh_config_file else zenoh.Config()
+    if cfg.zenoh_config_file:
+        path = resolve_config_path(cfg.zenoh_config_file, base=REPO_ROOT, what="zenoh config file")
+        zc = zenoh.Config.from_file(str(path))
+    else:
+        zc = zenoh.Config()
     zc.insert_json5("mode", json.dumps(cfg.mode))
     if cfg.listen or not cfg.zenoh_config_file:
         zc.insert_json5("listen/endpoints", json.dumps(cfg.listen))
