@@ -61,11 +61,9 @@ def test_hard_constraints_hold_on_random_states(copa, params):
         assert np.all(u[:, 0] >= b.thrust_min - TOL) and np.all(u[:, 0] <= b.thrust_max + TOL)
         assert np.all(np.abs(u[:, 1:4]) <= b.rate_max + TOL)
         assert np.all(np.abs(u[:, 4]) <= b.theta_dot_max + TOL)
-        # the angle bound is a state row: OSQP's primal tolerance is eps_abs + eps_rel * ||Az||_inf
-        # on the scaled rows and the image rows (px, up to ~400 px here) make that norm ~30, so a
-        # cold start that drives the camera to its limit may end up to ~0.05 rad past it (the
-        # plant's servo stops at the limit; see the report's open problems)
-        th_tol = 0.06
+        # the angle bound holds exactly: the extracted plan re-integrates theta with rates limited
+        # to the range (OSQP alone meets the state row only to ~0.05 rad, see _project_gimbal)
+        th_tol = 1e-9
         assert np.all(sol.x[1:, IX_THETA] >= b.theta_min - th_tol) and np.all(sol.x[1:, IX_THETA] <= b.theta_max + th_tol)
         assert np.allclose(sol.x[0], x0, atol=TOL * np.maximum(1.0, np.abs(x0)))
 

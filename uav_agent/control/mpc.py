@@ -643,8 +643,9 @@ class MPCSolver:
             X = z[self.oX:self.oU].reshape(H + 1, NX)
             # the input box is hard: remove OSQP's eps-level violations (ADMM is only eps-feasible)
             U = np.clip(z[self.oU:self.oS].reshape(H, NU), self._u_lo, self._u_hi)
+            X, U = self._project_gimbal(X, U)
             S = z[self.oS:].reshape(H, self.ns)
-            sol = MPCSolution(X.copy(), U.copy(), STATUS_OK, osqp_status, iters,
+            sol = MPCSolution(X, U, STATUS_OK, osqp_status, iters,
                               float(S.max()) if S.size else 0.0, slacks=S.copy())
         else:
             sol = self._fallback(x0, osqp_status, iters, elapsed_s)
@@ -658,6 +659,25 @@ class MPCSolver:
         return sol
 
     # ------------------------------------------------------------------ internals
+
+    def _project_gimbal(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the plan with the gimbal-angle bound made exact.
+
+        The angle bound is a state row that OSQP meets only to its (scaled) tolerance, which the
+        pixel-valued image rows make loose (~0.05 rad). theta is a pure integrator of theta_dot
+        (exact under RK4), so limiting each planned rate to what keeps theta in range and
+        re-integrating yields a plan (and a command) that respects the hard bound exactly.
+        """
+        X, U = X.copy(), U.copy()
+        b, dt = self.bounds, self.dt
+        th = X[0, IX_THETA]
+        for k in range(U.shape[0]):
+            lo = max(-b.theta_dot_max, (b.theta_min - th) / dt)
+            hi = min(b.theta_dot_max, (b.theta_max - th) / dt)
+            U[k, 4] = clamp(float(U[k, 4]), min(lo, hi), hi)
+            th = th + dt * U[k, 4]
+            X[k + 1, IX_THETA] = th
+        return X, U
 
     def _linearize(self, z_ws: np.ndarray, x0: np.ndarray, psi: np.ndarray) -> bool:
         """Evaluate the stage linearization at the warm start and write the QP's varying values
