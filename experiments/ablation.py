@@ -134,16 +134,12 @@ def run_ablation_job(job: AblationJob) -> dict:
     from sim.closed_loop import run_trial
     from sim.config import load_sim_config
     from sim.scenario import Scenario
-    from uav_agent.control.controllers import make_controller
-    from uav_agent.prediction.factory import make_predictor
+    from experiments.trial import controller_factory
 
     vehicle = load_vehicle(job.vehicle_path)
     sim_cfg = load_sim_config(job.sim_path)
     scenario = Scenario.model_validate(job.scenario)
-
-    def factory(ref):
-        return make_controller(job.method, ref, vehicle, predictor=make_predictor(job.predictor, model_path=job.model_path))
-
+    factory = controller_factory(job.method, vehicle, job.predictor, model_path=job.model_path)
     result = run_trial(scenario, factory, vehicle, sim_cfg, record=True)
     s = result.series
     err = np.linalg.norm(s["p_rel"] - s["p_ref"], axis=1)
@@ -169,11 +165,10 @@ def describe(job: AblationJob, row: dict) -> str:
 
 
 def build_jobs(args) -> list[AblationJob]:
-    from sim.scenario import load_scenario, random_trial_scenario
+    from experiments.trial import load_base_scenario
+    from sim.scenario import random_trial_scenario
 
-    base = load_scenario(args.scenario)
-    if args.duration is not None:
-        base = base.model_copy(update={"duration_s": float(args.duration)})
+    base = load_base_scenario(args.scenario, args.duration)
     model = str(args.model) if args.model is not None else None
     jobs = []
     for j in range(args.trials):

@@ -10,15 +10,13 @@ from experiments import plots
 from experiments.paper import COMPARE, COMPARE_NOTES, METHOD_LABELS
 from experiments.runner import run_parallel
 from experiments.summary import fmt, method_summary, write_json, write_rows_csv
-from experiments.trial import TrialJob, describe, run_job
+from experiments.trial import TrialJob, describe, load_base_scenario, run_job
 
 
 def build_jobs(args) -> list[TrialJob]:
-    from sim.scenario import load_scenario, random_trial_scenario
+    from sim.scenario import random_trial_scenario
 
-    base = load_scenario(args.scenario)
-    if args.duration is not None:
-        base = base.model_copy(update={"duration_s": float(args.duration)})
+    base = load_base_scenario(args.scenario, args.duration)
     jobs = []
     for j in range(args.trials):
         sc = random_trial_scenario(base, j, args.seed).model_dump()

@@ -15,15 +15,12 @@ def run_demo(args) -> int:
     from common.config import load_vehicle
     from sim.closed_loop import run_trial
     from sim.config import load_sim_config
-    from sim.scenario import load_scenario
-    from experiments.trial import controller_factory
+    from experiments.trial import controller_factory, load_base_scenario
 
     console = Console()
     vehicle = load_vehicle(args.vehicle)
     sim_cfg = load_sim_config(args.sim_config)
-    scenario = load_scenario(args.scenario)
-    if args.duration is not None:
-        scenario = scenario.model_copy(update={"duration_s": float(args.duration)})
+    scenario = load_base_scenario(args.scenario, args.duration)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
 

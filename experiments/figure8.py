@@ -9,18 +9,16 @@ from pathlib import Path
 from experiments.paper import FIGURE8, METHOD_LABELS
 from experiments.runner import run_parallel
 from experiments.summary import fmt, write_json
-from experiments.trial import TrialJob, describe, run_job
+from experiments.trial import TrialJob, describe, load_base_scenario, run_job
 
 SHAPES = ("standard", "eccentric")
 SCALES = ("small", "medium", "large")
 
 
 def build_jobs(args) -> list[TrialJob]:
-    from sim.scenario import figure8_variant, load_scenario
+    from sim.scenario import figure8_variant
 
-    base = load_scenario(args.scenario)
-    if args.duration is not None:
-        base = base.model_copy(update={"duration_s": float(args.duration)})
+    base = load_base_scenario(args.scenario, args.duration)
     jobs = []
     i = 0
     for shape in SHAPES:

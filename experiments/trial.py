@@ -22,16 +22,25 @@ class TrialJob:
     predictor: str = "zoh"  # target-motion predictor: 'zoh' | 'tcn'
 
 
-def controller_factory(method: str, vehicle, predictor: str = "zoh", **kwargs):
-    """factory(reference) -> Controller for ``sim.closed_loop.run_trial``."""
+def load_base_scenario(path, duration_s: float | None = None):
+    """The experiment's base scenario (``sim.scenario.Scenario``), with an optional duration override (s)."""
+    from sim.scenario import load_scenario
+
+    base = load_scenario(path)
+    return base if duration_s is None else base.model_copy(update={"duration_s": float(duration_s)})
+
+
+def controller_factory(method: str, vehicle, predictor: str = "zoh", model_path: str | None = None, **kwargs):
+    """factory(reference) -> Controller for ``sim.closed_loop.run_trial``; ``model_path``: a TCN
+    checkpoint other than the shipped one."""
     from uav_agent.control.controllers import make_controller
 
     def factory(reference):
         pred = None
-        if predictor != "zoh":
+        if predictor != "zoh" or model_path is not None:
             from uav_agent.prediction.factory import make_predictor
 
-            pred = make_predictor(predictor)
+            pred = make_predictor(predictor, model_path=model_path)
         return make_controller(method, reference, vehicle, predictor=pred, **kwargs)
 
     return factory
