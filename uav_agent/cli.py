@@ -25,7 +25,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     rec.set_defaults(func=_record_sim)
 
     tr = psub.add_parser("train", help="train the TCN on a motion log; writes DIR/model.pt and DIR/history.csv")
-    tr.add_argument("--data", type=Path, required=True, help="motion log (CSV, see uav_agent/prediction/README.md)")
+    tr.add_argument("--data", type=Path, required=True, action="append",
+                    help="motion log (CSV, see uav_agent/prediction/README.md); repeat for several logs, each split "
+                         "80/15/5 chronologically on its own")
+    tr.add_argument("--init", type=Path, default=None,
+                    help="fine-tune from this checkpoint (its weights and standardization; e.g. the shipped model)")
     tr.add_argument("--out", type=Path, required=True, help="output folder")
     tr.add_argument("--epochs", type=int, default=None, help="most epochs (default: train.epochs = 500)")
     tr.add_argument("--windows-per-epoch", type=int, default=None,
@@ -93,17 +97,26 @@ def _train(args) -> int:
         upd["seed"] = args.seed
     if upd:
         cfg = cfg.model_copy(update={"train": cfg.train.model_copy(update=upd)})
+    logs = []
+    for path in args.data:
+        try:
+            log = read_log(path, cfg.log, cfg.window)
+        except LogFormatError as err:
+            print(f"error: {err}")
+            return 2
+        for line, dt in log.gaps:
+            print(f"note: {path}:{line}: gap of {dt:.3f} s, the log is split there")
+        logs.append(log)
+    from uav_agent.prediction.train import CheckpointError, init_standardizer, train
+
     try:
-        log = read_log(args.data, cfg.log, cfg.window)
-    except LogFormatError as err:
+        std = init_standardizer(args.init) if args.init is not None else None
+        dataset = build_dataset(logs, cfg, standardizer=std)
+        res = train(dataset, cfg, args.out, epochs=args.epochs, device=args.device, progress=not args.no_progress,
+                    init=args.init)
+    except (CheckpointError, ValueError) as err:
         print(f"error: {err}")
         return 2
-    for line, dt in log.gaps:
-        print(f"note: {args.data}:{line}: gap of {dt:.3f} s, the log is split there")
-    dataset = build_dataset(log, cfg)
-    from uav_agent.prediction.train import train
-
-    res = train(dataset, cfg, args.out, epochs=args.epochs, device=args.device, progress=not args.no_progress)
     t = res.checkpoint["training"]
     print(f"epochs run {t['epochs_run']} (best {t['best_epoch']}), val loss {t['val_loss']:.4f} vs ZOH "
           f"{t['zoh_val_loss']:.4f}, {t['wall_s']:.0f} s")

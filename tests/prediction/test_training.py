@@ -68,3 +68,28 @@ def test_load_rejects_other_files(tmp_path):
     torch.save({"format": "other"}, tmp_path / "y.pt")
     with pytest.raises(CheckpointError, match="not a copa-tcn-predictor"):
         load_checkpoint(tmp_path / "y.pt")
+
+
+def test_fine_tune_starts_from_the_checkpoint_and_keeps_its_standardization(trained, sim_log_path, tiny_cfg, tmp_path):
+    from uav_agent.prediction.train import init_standardizer
+
+    res, ds, out = trained
+    std = init_standardizer(out / "model.pt")
+    assert np.allclose(std.mean, ds.standardizer.mean) and np.allclose(std.std, ds.standardizer.std)
+    ds2 = build_dataset([read_log(sim_log_path), read_log(sim_log_path)], tiny_cfg, standardizer=std)
+    assert len(ds2.train) == 2 * len(ds.train) and len(ds2.val) == 2 * len(ds.val)
+    cfg1 = tiny_cfg.model_copy(update={"train": tiny_cfg.train.model_copy(update={"epochs": 1})})
+    tuned = train(ds2, cfg1, tmp_path / "ft", progress=False, log=lambda s: None, init=out / "model.pt")
+    t = tuned.checkpoint["training"]
+    # the starting point is the trained network, not the ZOH of a fresh one
+    assert t["init_val_loss"] == pytest.approx(res.checkpoint["training"]["val_loss"], rel=1e-4)
+    assert t["init"]["path"] == str(out / "model.pt")
+    assert tuned.checkpoint["standardization"] == res.checkpoint["standardization"]
+    # a dataset standardized differently is refused, naming the fix
+    with pytest.raises(ValueError, match="init_standardizer"):
+        other = build_dataset(read_log(sim_log_path), tiny_cfg, standardizer=type(std)(std.mean + 1.0, std.std))
+        train(other, cfg1, None, progress=False, log=lambda s: None, init=out / "model.pt")
+    # another network is refused
+    bigger = cfg1.model_copy(update={"model": cfg1.model.model_copy(update={"channels": [16, 16, 16, 32]})})
+    with pytest.raises(ValueError, match="model settings differ"):
+        train(ds2, bigger, None, progress=False, log=lambda s: None, init=out / "model.pt")

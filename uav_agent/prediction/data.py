@@ -290,8 +290,8 @@ def make_windows(log: MotionLog, cfg: PredictorConfig, frame_ranges: list[tuple[
 
 @dataclass
 class Dataset:
-    """Chronological split of one log: windows per split, the standardization and the training
-    range (lo, hi) (2,) of each channel (physical units, training targets)."""
+    """Chronological split of one or several logs: windows per split, the standardization and the
+    training range (lo, hi) (2,) of each channel (physical units, training targets)."""
 
     train: Windows
     val: Windows
@@ -318,29 +318,48 @@ def split_frame_ranges(log: MotionLog, split: tuple[float, float, float]) -> dic
     return out
 
 
-def build_dataset(log: MotionLog, cfg: PredictorConfig) -> Dataset:
-    ranges = split_frame_ranges(log, cfg.preprocess.split)
-    parts = {name: make_windows(log, cfg, r) for name, r in ranges.items()}
-    if len(parts["train"]) == 0:
-        raise ValueError(f"{log.path}: no training windows (the log is too short: {log.frames} frames)")
-    if len(parts["val"]) == 0:
-        raise ValueError(f"{log.path}: no validation windows (the log is too short: {log.frames} frames)")
-    # the training targets: every filtered frame of the training ranges
+def concat_windows(parts: list[Windows]) -> Windows:
+    """The windows of several logs in one set (``segment`` stays per-log)."""
+    return Windows(*(np.concatenate([getattr(w, f) for w in parts]) for f in ("x", "y", "t_s", "segment", "v_x")))
+
+
+def build_dataset(logs: MotionLog | list[MotionLog], cfg: PredictorConfig,
+                  standardizer: Standardizer | None = None) -> Dataset:
+    """Windows of one or several logs, each split chronologically (``preprocess.split``) on its
+    own, so every log contributes to train, validation and test. The standardization is fitted on
+    the training targets of all logs unless ``standardizer`` is given (fine-tuning keeps the
+    standardization the network was trained with); the training range is always these data's."""
+    logs = [logs] if isinstance(logs, MotionLog) else list(logs)
+    if not logs:
+        raise ValueError("no motion log given")
+    parts: dict[str, list[Windows]] = {"train": [], "val": [], "test": []}
     tgt = []
-    for si, lo, hi in ranges["train"]:
-        tgt.append(segment_signals(log.segments[si], cfg)[1][lo:hi])
+    for log in logs:
+        ranges = split_frame_ranges(log, cfg.preprocess.split)
+        split = {name: make_windows(log, cfg, r) for name, r in ranges.items()}
+        if len(split["train"]) == 0:
+            raise ValueError(f"{log.path}: no training windows (the log is too short: {log.frames} frames)")
+        if len(split["val"]) == 0:
+            raise ValueError(f"{log.path}: no validation windows (the log is too short: {log.frames} frames)")
+        for name, w in split.items():
+            parts[name].append(w)
+        # the training targets: every filtered frame of the training ranges
+        for si, lo, hi in ranges["train"]:
+            tgt.append(segment_signals(log.segments[si], cfg)[1][lo:hi])
     tgt = np.concatenate(tgt)
-    std = Standardizer.fit(tgt)
+    std = standardizer if standardizer is not None else Standardizer.fit(tgt)
     rng = (tgt.min(axis=0), tgt.max(axis=0))
+    merged = {name: concat_windows(w) for name, w in parts.items()}
     info = {
-        "log": log.path,
-        "rows": log.rows,
-        "frames": log.frames,
-        "duration_s": log.duration_s,
-        "gaps": len(log.gaps),
-        "windows": {k: len(v) for k, v in parts.items()},
+        "log": ", ".join(log.path for log in logs),
+        "logs": [log.path for log in logs],
+        "rows": int(sum(log.rows for log in logs)),
+        "frames": int(sum(log.frames for log in logs)),
+        "duration_s": float(sum(log.duration_s for log in logs)),
+        "gaps": int(sum(len(log.gaps) for log in logs)),
+        "windows": {k: len(v) for k, v in merged.items()},
     }
-    return Dataset(parts["train"], parts["val"], parts["test"], std, rng, log.frames, info)
+    return Dataset(merged["train"], merged["val"], merged["test"], std, rng, info["frames"], info)
 
 
 def clip_range(train_range: tuple[np.ndarray, np.ndarray], widen_fraction: float) -> tuple[np.ndarray, np.ndarray]:

@@ -121,9 +121,15 @@ class TrainResult:
 
 
 def train(dataset: Dataset, cfg: PredictorConfig, out_dir: str | Path | None = None, epochs: int | None = None,
-          device: str = "cpu", progress: bool = True, log: Callable[[str], None] = print) -> TrainResult:
+          device: str = "cpu", progress: bool = True, log: Callable[[str], None] = print,
+          init: str | Path | None = None) -> TrainResult:
     """Train on ``dataset`` (``data.build_dataset``); write ``out_dir/model.pt`` (best weights)
-    and ``out_dir/history.csv``. ``epochs`` overrides ``train.epochs`` (and the cosine span)."""
+    and ``out_dir/history.csv``. ``epochs`` overrides ``train.epochs`` (and the cosine span).
+
+    ``init``: a checkpoint to start from (fine-tuning, e.g. the shipped simulation model on a
+    robot's own logs): its weights, with the same network and window settings as ``cfg`` and its
+    standardization (build the dataset with ``standardizer=init_standardizer(init)``); the new
+    checkpoint's training range is the union of the old one and these data's."""
     tc = cfg.train
     n_epochs = int(epochs if epochs is not None else tc.epochs)
     if n_epochs < 1:
@@ -139,7 +145,13 @@ def train(dataset: Dataset, cfg: PredictorConfig, out_dir: str | Path | None = N
 
     std = dataset.standardizer
     tr, va, te = (to_tensors(w, std) for w in (dataset.train, dataset.val, dataset.test))
-    model = build_model(cfg.model, cfg.window).to(dev)
+    model = build_model(cfg.model, cfg.window)
+    train_range = dataset.train_range
+    init_info = None
+    if init is not None:
+        model, train_range, init_info = _warm_start(init, cfg, std, train_range)
+        log(f"starting from {init} (its best epoch {init_info['best_epoch']}, val loss {init_info['val_loss']:.4f})")
+    model = model.to(dev)
     n_params = model.n_parameters()
     log(f"TCN: {n_params:,} parameters (channels {cfg.model.channels}, kernel {cfg.model.kernel_size}, "
         f"dilations {cfg.model.dilations}, receptive field {cfg.model.receptive_field} frames)")
@@ -155,7 +167,8 @@ def train(dataset: Dataset, cfg: PredictorConfig, out_dir: str | Path | None = N
     n_train = tr.x.shape[0]
     per_epoch = n_train if tc.windows_per_epoch is None else min(tc.windows_per_epoch, n_train)
     init_val = evaluate_loss(model, va_dev, cfg)
-    log(f"validation loss at initialization {init_val:.4f} (= zero-order hold {zoh_val:.4f})")
+    log(f"validation loss at initialization {init_val:.4f} "
+        f"({'zero-order hold' if init is None else 'the initial checkpoint; zero-order hold'} {zoh_val:.4f})")
     t0 = time.perf_counter()
     bar = _Bar(n_epochs, progress)
     epochs_run = 0
@@ -199,7 +212,8 @@ def train(dataset: Dataset, cfg: PredictorConfig, out_dir: str | Path | None = N
     model.to("cpu").eval()
     te_cpu = Tensors(te.x, te.y)
     test_loss = evaluate_loss(model, te_cpu, cfg)
-    ckpt = make_checkpoint(model, cfg, std, dataset.train_range, {
+    ckpt = make_checkpoint(model, cfg, std, train_range, {
+        "init": init_info,
         "epochs_run": epochs_run,
         "epochs_planned": n_epochs,
         "best_epoch": best["epoch"],
@@ -223,6 +237,32 @@ def train(dataset: Dataset, cfg: PredictorConfig, out_dir: str | Path | None = N
         log(f"best epoch {best['epoch']}: val loss {best['val']:.4f} (ZOH {zoh_val:.4f}); test loss "
             f"{test_loss:.4f} (ZOH {ckpt['training']['zoh_test_loss']:.4f}); wrote {path}")
     return TrainResult(model, ckpt, path)
+
+
+def init_standardizer(path: str | Path) -> Standardizer:
+    """The standardization a checkpoint was trained with (for ``build_dataset`` when fine-tuning)."""
+    _, _, ckpt = load_checkpoint(path)
+    return Standardizer.from_dict(ckpt["standardization"])
+
+
+def _warm_start(path: str | Path, cfg: PredictorConfig, std: Standardizer, train_range):
+    """(model with the checkpoint's weights, union of the training ranges, what it was)."""
+    model, old_cfg, ckpt = load_checkpoint(path)
+    for part in ("model", "window"):
+        if getattr(old_cfg, part) != getattr(cfg, part):
+            raise ValueError(f"{path}: its {part} settings differ from the config's; fine-tuning needs the same network "
+                             f"({getattr(old_cfg, part)} vs {getattr(cfg, part)})")
+    old_std = Standardizer.from_dict(ckpt["standardization"])
+    if not (np.allclose(old_std.mean, std.mean) and np.allclose(old_std.std, std.std)):
+        raise ValueError(f"{path}: the dataset's standardization is not the checkpoint's; build it with "
+                         "standardizer=init_standardizer(path)")
+    lo = np.minimum(np.asarray(ckpt["train_range"]["lo"]), train_range[0])
+    hi = np.maximum(np.asarray(ckpt["train_range"]["hi"]), train_range[1])
+    t = ckpt["training"]
+    info = {"path": str(path), "best_epoch": t.get("best_epoch"), "val_loss": t.get("val_loss"),
+            "epochs_run": t.get("epochs_run"), "windows_per_epoch": t.get("windows_per_epoch"),
+            "data": t.get("data"), "init": t.get("init")}
+    return model, (lo, hi), info
 
 
 def _write_history(out: Path, history) -> None:
