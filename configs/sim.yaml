@@ -35,6 +35,8 @@ measurement:                    # what the controller receives (1 sigma, white),
   image_latency_s: 0.02
   gimbal_latency_s: 0.0
 ugv_motion:                     # UGV motion messages at rates.ugv_motion_hz
+  source: truth                 # truth (+ the sigmas below) | odometry (the UGV agent's estimator on the encoders)
+  odometry_preroll_s: 1.0       # odometry: estimator run-in on the initial motion before t = 0
   v_x_sigma_m_s: 0.02
   a_x_sigma_m_s2: 0.1
   omega_z_sigma_rad_s: 0.01

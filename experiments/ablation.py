@@ -59,6 +59,10 @@ def register_ablation(exp_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--error-window", type=float, default=5.0, help="s after a change for its maximum error")
     p.add_argument("--rate-window", type=float, default=2.0, help="s after a change for the peak body rates")
     p.add_argument("--no-transition", action="store_true", help="skip the transition figure")
+    from experiments.commands import add_ugv_motion_option
+
+    # the deployed signal chain: the TCN is trained on, and on the robot fed with, the UGV agent's odometry
+    add_ugv_motion_option(p, default="odometry")
     p.set_defaults(func=run_ablation)
 
 
@@ -125,6 +129,7 @@ class AblationJob:
     error_window_s: float = 5.0
     rate_window_s: float = 2.0
     method: str = field(default="copa")
+    ugv_motion: str | None = None  # 'truth' | 'odometry' overrides the sim config's ugv_motion.source
 
 
 def run_ablation_job(job: AblationJob) -> dict:
@@ -137,7 +142,7 @@ def run_ablation_job(job: AblationJob) -> dict:
     from experiments.trial import controller_factory
 
     vehicle = load_vehicle(job.vehicle_path)
-    sim_cfg = load_sim_config(job.sim_path)
+    sim_cfg = load_sim_config(job.sim_path, job.ugv_motion)
     scenario = Scenario.model_validate(job.scenario)
     factory = controller_factory(job.method, vehicle, job.predictor, model_path=job.model_path)
     result = run_trial(scenario, factory, vehicle, sim_cfg, record=True)
@@ -174,7 +179,8 @@ def build_jobs(args) -> list[AblationJob]:
     for j in range(args.trials):
         sc = random_trial_scenario(base, j, args.seed).model_dump()
         for p in PREDICTOR_PAIR:
-            jobs.append(AblationJob(p, sc, j, args.vehicle, args.sim_config, model, args.error_window, args.rate_window))
+            jobs.append(AblationJob(p, sc, j, args.vehicle, args.sim_config, model, args.error_window, args.rate_window,
+                                    ugv_motion=args.ugv_motion))
     return jobs
 
 
@@ -249,13 +255,14 @@ def run_ablation(args) -> int:
     summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario),
                          "duration_s": args.duration, "workers": args.workers, "wall_s": wall,
                          "trial_wall_s_mean": trial_wall, "model": str(args.model) if args.model else "shipped",
-                         "error_window_s": args.error_window, "rate_window_s": args.rate_window}
+                         "error_window_s": args.error_window, "rate_window_s": args.rate_window,
+                         "ugv_motion": args.ugv_motion or "configs/sim.yaml"}
     write_json(out / "summary.json", summary)
     write_rows_csv(out / "trials.csv", [{k: v for k, v in r.items() if k != "events"} for r in rows])
     write_rows_csv(out / "events.csv", events)
     figs = [ablation_panels(rows, events, out / "ablation_panels.png")]
     if not args.no_transition:
-        figs.append(transition_figure(out / "transition.png", args.model, args.vehicle, args.sim_config))
+        figs.append(transition_figure(out / "transition.png", args.model, args.vehicle, args.sim_config, args.ugv_motion))
     (out / "report.md").write_text(report(summary))
     print((out / "report.md").read_text())
     print(f"wrote {out}/summary.json, trials.csv, events.csv, " + ", ".join(Path(f).name for f in figs) + ", report.md")
@@ -407,7 +414,8 @@ TRANSITION_SCENARIO = {
 TRANSITION_ONSET_S = 8.0
 
 
-def transition_figure(path: Path, model_path=None, vehicle_path: str = "vehicle.yaml", sim_path: str = "sim.yaml") -> Path:
+def transition_figure(path: Path, model_path=None, vehicle_path: str = "vehicle.yaml", sim_path: str = "sim.yaml",
+                      ugv_motion: str | None = None) -> Path:
     """The scripted deceleration-and-turn under both predictors (module docstring)."""
     from common.config import load_vehicle
     from sim.closed_loop import run_trial
@@ -417,7 +425,7 @@ def transition_figure(path: Path, model_path=None, vehicle_path: str = "vehicle.
     from uav_agent.prediction.factory import make_predictor
 
     vehicle = load_vehicle(vehicle_path)
-    sim_cfg = load_sim_config(sim_path)
+    sim_cfg = load_sim_config(sim_path, ugv_motion)
     sc = Scenario.model_validate(TRANSITION_SCENARIO)
     t_cap = TRANSITION_ONSET_S + TRANSITION_CAPTURE_DELAY_S
     captured, series = {}, None

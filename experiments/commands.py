@@ -25,6 +25,13 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicle", default="vehicle.yaml", help="vehicle config (default: configs/vehicle.yaml)")
     p.add_argument("--sim-config", default="sim.yaml", help="simulator config (default: configs/sim.yaml)")
     p.add_argument("--predictor", choices=("zoh", "tcn"), default="zoh", help="target-motion predictor (paper's comparison: zoh)")
+    add_ugv_motion_option(p)
+
+
+def add_ugv_motion_option(p: argparse.ArgumentParser, default: str | None = None) -> None:
+    p.add_argument("--ugv-motion", choices=("truth", "odometry"), default=default, dest="ugv_motion",
+                   help="what the UGV-motion messages carry: truth (+ noise) or the UGV agent's odometry on the "
+                        "simulated encoders" + (f" (default: {default})" if default else " (default: configs/sim.yaml)"))
 
 
 def register(sub: argparse._SubParsersAction) -> None:

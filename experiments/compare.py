@@ -21,7 +21,7 @@ def build_jobs(args) -> list[TrialJob]:
     for j in range(args.trials):
         sc = random_trial_scenario(base, j, args.seed).model_dump()
         for m in args.methods:
-            jobs.append(TrialJob(m, sc, j, args.vehicle, args.sim_config, predictor=args.predictor))
+            jobs.append(TrialJob(m, sc, j, args.vehicle, args.sim_config, predictor=args.predictor, ugv_motion=args.ugv_motion))
     return jobs
 
 
@@ -34,7 +34,8 @@ def run_compare(args) -> int:
     rows = run_parallel(run_job, jobs, args.workers, f"compare ({args.trials} trials x {len(methods)} methods)", describe)
     wall = time.perf_counter() - t0
     summary = {"methods": {m: method_summary([r for r in rows if r["method"] == m]) for m in methods}}
-    summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario), "workers": args.workers, "wall_s": wall}
+    summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario), "workers": args.workers, "wall_s": wall,
+                         "predictor": args.predictor, "ugv_motion": args.ugv_motion or "configs/sim.yaml"}
     write_json(out / "summary.json", summary)
     write_rows_csv(out / "trials.csv", rows)
     cam = load_vehicle(args.vehicle).camera

@@ -19,7 +19,7 @@ def run_demo(args) -> int:
 
     console = Console()
     vehicle = load_vehicle(args.vehicle)
-    sim_cfg = load_sim_config(args.sim_config)
+    sim_cfg = load_sim_config(args.sim_config, args.ugv_motion)
     scenario = load_base_scenario(args.scenario, args.duration)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)

@@ -25,7 +25,7 @@ def build_jobs(args) -> list[TrialJob]:
         for scale in SCALES:
             sc = figure8_variant(base, shape, scale).model_dump()
             for m in args.methods:
-                jobs.append(TrialJob(m, sc, i, args.vehicle, args.sim_config, keep_uv=False, tag=f"{shape}/{scale}", predictor=args.predictor))
+                jobs.append(TrialJob(m, sc, i, args.vehicle, args.sim_config, keep_uv=False, tag=f"{shape}/{scale}", predictor=args.predictor, ugv_motion=args.ugv_motion))
             i += 1
     return jobs
 

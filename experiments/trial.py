@@ -20,6 +20,7 @@ class TrialJob:
     keep_series: bool = False  # the time series needed by plots.trial_overview
     tag: str = ""  # free label carried into the row (e.g. figure-8 cell)
     predictor: str = "zoh"  # target-motion predictor: 'zoh' | 'tcn'
+    ugv_motion: str | None = None  # 'truth' | 'odometry' overrides the sim config's ugv_motion.source
 
 
 def load_base_scenario(path, duration_s: float | None = None):
@@ -35,13 +36,12 @@ def controller_factory(method: str, vehicle, predictor: str = "zoh", model_path:
     checkpoint other than the shipped one."""
     from uav_agent.control.controllers import make_controller
 
-    def factory(reference):
-        pred = None
-        if predictor != "zoh" or model_path is not None:
-            from uav_agent.prediction.factory import make_predictor
+    from uav_agent.prediction.factory import PredictorChoice
 
-            pred = make_predictor(predictor, model_path=model_path)
-        return make_controller(method, reference, vehicle, predictor=pred, **kwargs)
+    choice = PredictorChoice(kind=predictor, model=None if model_path is None else str(model_path))
+
+    def factory(reference):
+        return make_controller(method, reference, vehicle, predictor=choice.build(), **kwargs)
 
     return factory
 
@@ -53,7 +53,7 @@ def run_job(job: TrialJob) -> dict:
     from sim.config import load_sim_config
     from sim.scenario import Scenario
     vehicle = load_vehicle(job.vehicle_path)
-    sim_cfg = load_sim_config(job.sim_path)
+    sim_cfg = load_sim_config(job.sim_path, job.ugv_motion)
     scenario = Scenario.model_validate(job.scenario)
     result = run_trial(scenario, controller_factory(job.method, vehicle, job.predictor), vehicle, sim_cfg, record=job.keep_series)
     m = result.metrics

@@ -6,7 +6,8 @@ Each controller period k (t = k / controller_hz):
    recorded; the trial ends if a state is non-finite (NONFINITE), the UAV is below the minimum
    height (CRASHED), the horizontal UAV-UGV distance exceeds the limit (OUT_OF_RANGE) or t reached
    the duration (COMPLETED);
-2. the UGV-motion message (every controller_hz / ugv_motion_hz periods) and the Observation;
+2. the UGV-motion message (every controller_hz / ugv_motion_hz periods: truth + noise, or the UGV
+   agent's odometry estimate from the wheel encoders, ``ugv_motion.source``) and the Observation;
 3. ``controller.step(obs) -> Command`` (timed; an exception ends the trial: CONTROLLER_ERROR);
 4. the plants over the period in physics steps: UGV (scenario command schedule), gimbal servo
    (rate command), quadrotor (thrust + body rates through rotorpy's rate loop); the wheel
@@ -35,7 +36,7 @@ from sim.gimbal import GimbalServo
 from sim.metrics import ExitStatus, TrialMetrics, compute_metrics
 from sim.quadrotor import QuadrotorPlant
 from sim.scenario import Scenario, initial_state, ugv_command_at
-from sim.sensors import Sensors, relative_truth
+from sim.sensors import OdometryMotionSource, Sensors, relative_truth
 from sim.ugv import UGVPlant, WheelEncoders
 
 ControllerFactory = Callable[[Reference], Controller]
@@ -112,6 +113,7 @@ def run_trial(
     quad = QuadrotorPlant(vehicle.quadrotor, sim_cfg.quadrotor, init.p_B_in_W, init.v_B_in_W, init.q_W_B)
     gimbal = GimbalServo(vehicle.gimbal, sim_cfg.gimbal, init.gimbal_angle_rad)
     sensors = Sensors(vehicle, sim_cfg, streams["sensors"])
+    odometry = OdometryMotionSource(encoders, ugv.state, sim_cfg) if sim_cfg.ugv_motion.source == "odometry" else None
     schedule = scenario.ugv_schedule()
 
     n_steps = int(round(scenario.duration_s / period))
@@ -190,7 +192,10 @@ def run_trial(
 
         p0 = time.perf_counter()
         if k % motion_every == 0:
-            sensors.sample_ugv(us)
+            if odometry is None:
+                sensors.sample_ugv(us)
+            else:  # the estimate from the encoder reading taken at t
+                sensors.send_ugv(odometry.latest)
         obs = sensors.observe(t, tr)
         p1 = time.perf_counter()
         try:
@@ -220,6 +225,8 @@ def run_trial(
         if (k + 1) % motion_every == 0:
             r = encoders.read(ugv.state, motion_every * period)
             ticks.append((r.stamp_s, r.left_ticks, r.right_ticks))
+            if odometry is not None:
+                odometry.update(r)
         plant_ms.append(((time.perf_counter() - p2) + (p1 - p0)) * 1e3)
 
     # a NONFINITE break leaves sample k unfilled

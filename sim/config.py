@@ -117,8 +117,16 @@ class MeasurementNoiseConfig(StrictModel):
 
 
 class UGVMotionNoiseConfig(StrictModel):
-    """UGV (v_x, a_x, omega_z) messages as the controller receives them."""
+    """UGV (v_x, a_x, omega_z) messages as the controller receives them.
 
+    ``source: truth``: the plant's truth plus white noise (the ``*_sigma`` fields).
+    ``source: odometry``: the UGV agent's estimator (``ugv_agent.odometry.DiffDriveOdometry``) on
+    the simulated wheel encoders, as on the robot (its own quantization noise and filter lag; the
+    sigmas are not used); the estimator runs for ``odometry_preroll_s`` on the initial motion
+    before t = 0, as the agent would have been running before the trial."""
+
+    source: Literal["truth", "odometry"] = Field("truth", description="what the messages carry (see above)")
+    odometry_preroll_s: float = Field(1.0, ge=0.0, description="estimator run-in before t = 0 (odometry source)")
     v_x_sigma_m_s: float = Field(0.02, ge=0.0)
     a_x_sigma_m_s2: float = Field(0.1, ge=0.0)
     omega_z_sigma_rad_s: float = Field(0.01, ge=0.0)
@@ -158,13 +166,19 @@ class SimConfig(StrictModel):
             update={
                 "measurement": zero(self.measurement),
                 "ugv_motion": self.ugv_motion.model_copy(
-                    update={"v_x_sigma_m_s": 0.0, "a_x_sigma_m_s2": 0.0, "omega_z_sigma_rad_s": 0.0, "latency_s": 0.0}
+                    update={"v_x_sigma_m_s": 0.0, "a_x_sigma_m_s2": 0.0, "omega_z_sigma_rad_s": 0.0, "latency_s": 0.0,
+                            "source": "truth"}
                 ),
                 "encoders": zero(self.encoders),
             }
         )
 
 
-def load_sim_config(path: str | Path = "sim.yaml") -> SimConfig:
-    """Load and validate ``configs/sim.yaml`` (or another file); errors name the field."""
-    return load_config(path, SimConfig)
+def load_sim_config(path: str | Path = "sim.yaml", ugv_motion_source: str | None = None) -> SimConfig:
+    """Load and validate ``configs/sim.yaml`` (or another file); errors name the field.
+    ``ugv_motion_source`` ('truth' | 'odometry') overrides ``ugv_motion.source``."""
+    cfg = load_config(path, SimConfig)
+    if ugv_motion_source is None:
+        return cfg
+    return cfg.model_copy(update={"ugv_motion": UGVMotionNoiseConfig.model_validate(
+        {**cfg.ugv_motion.model_dump(), "source": ugv_motion_source})})

@@ -14,8 +14,8 @@ It is also what the model-vs-plant test compares the model against.
 periods) per channel (pose p, v, q; image u_I, v_I and the visibility flag; gimbal angle), the
 visibility test of ``common.camera.Camera`` (depth >= z_min and inside the image), the image
 coordinates holding the last seen values while the target is not visible, and the UGV-motion
-messages (v_x, a_x, omega_z) sampled with noise at 50 Hz, delivered after a latency and kept as a
-short history. Noise is drawn in a fixed order every call, so two runs with the same seed see the
+messages (v_x, a_x, omega_z) sampled with noise at 50 Hz (or the UGV agent's odometry estimates,
+``send_ugv``), delivered after a latency and kept as a short history. Noise is drawn in a fixed order every call, so two runs with the same seed see the
 same noise whatever the controller does.
 """
 
@@ -33,7 +33,7 @@ from common.interfaces import Observation, UGVMotion
 from common.model import IX_P, IX_Q, IX_THETA, IX_UI, IX_V, IX_VI, NX, ModelParams, target_in_camera_np
 from common.rotations import quat_conj, quat_from_axis_angle, quat_from_yaw, quat_mul, rot_z
 from sim.config import SimConfig
-from sim.ugv import UGVState
+from sim.ugv import EncoderReading, UGVState, WheelEncoders
 
 
 @dataclass(frozen=True)
@@ -138,10 +138,15 @@ class Sensors:
             a_x=state.a_x + um.a_x_sigma_m_s2 * n[1],
             omega_z=state.omega_z + um.omega_z_sigma_rad_s * n[2],
         )
+        return self.send_ugv(msg)
+
+    def send_ugv(self, msg: UGVMotion) -> UGVMotion:
+        """Send a UGV-motion message stamped msg.stamp_s (e.g. the UGV agent's odometry estimate);
+        delivered after the latency, the first one at once."""
         if not self._ugv_history and not self._ugv_pending:
             self._ugv_history.append(msg)
         else:
-            self._ugv_pending.append((state.t_s + self._ugv_latency_s, msg))
+            self._ugv_pending.append((msg.stamp_s + self._ugv_latency_s, msg))
         return msg
 
     def ugv_history(self, t_s: float) -> tuple[UGVMotion, ...]:
@@ -188,3 +193,35 @@ class Sensors:
         x[IX_UI], x[IX_VI] = self._last_uv
         x[IX_THETA] = theta
         return Observation(t_s=t_s, x_rel=x, target_visible=bool(visible), ugv_history=self.ugv_history(t_s))
+
+
+class OdometryMotionSource:
+    """The UGV agent's estimator on the simulated wheel encoders (``ugv_motion.source: odometry``).
+
+    ``update(reading)`` folds in each encoder reading (``ugv_agent.odometry.DiffDriveOdometry``,
+    default settings, as ``copa predictor record-sim`` uses); ``latest`` is the newest valid
+    estimate as a ``UGVMotion``. At construction the estimator runs for ``odometry_preroll_s`` on
+    readings of the initial motion stamped before t = 0 (they advance ``encoders``), so a_x is
+    past its warm-up when the trial starts."""
+
+    def __init__(self, encoders: WheelEncoders, state0: UGVState, cfg: SimConfig):
+        from dataclasses import replace
+
+        from ugv_agent.odometry import DiffDriveOdometry
+
+        self.odometry = DiffDriveOdometry(encoders.cfg)
+        period = cfg.rates.controller_period_s
+        read_dt = max(1, int(round(cfg.rates.controller_hz / cfg.rates.ugv_motion_hz))) * period
+        n = max(2, int(math.ceil(cfg.ugv_motion.odometry_preroll_s / read_dt)) + 1)
+        self.latest: UGVMotion | None = None
+        for i in range(n):
+            self.update(encoders.read(replace(state0, t_s=state0.t_s - (n - 1 - i) * read_dt), read_dt))
+        if self.latest is None:
+            raise ValueError(f"ugv_motion.odometry_preroll_s = {cfg.ugv_motion.odometry_preroll_s} s is shorter "
+                             f"than the estimator's warm-up ({self.odometry.cfg.accel_warmup_s} s)")
+
+    def update(self, reading: EncoderReading) -> UGVMotion | None:
+        est = self.odometry.update(reading)
+        if est.valid:
+            self.latest = UGVMotion(stamp_s=est.stamp_s, v_x=est.v_x, a_x=est.a_x, omega_z=est.omega_z)
+        return self.latest

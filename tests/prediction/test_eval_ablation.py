@@ -84,6 +84,10 @@ def test_ablation_command_and_pairing():
     assert [(j.trial, j.predictor) for j in jobs[:2]] == [(0, "zoh"), (0, "tcn")]
     assert jobs[0].scenario == jobs[1].scenario and jobs[0].scenario != jobs[2].scenario
     assert jobs[0].scenario["duration_s"] == 20.0
+    # the ablation flies the deployed signal chain (odometry) unless told otherwise
+    assert {j.ugv_motion for j in jobs} == {"odometry"}
+    b = parser.parse_args(["ablation", "--trials", "1", "--out", "o", "--ugv-motion", "truth"])
+    assert {j.ugv_motion for j in build_jobs(b)} == {"truth"}
     assert motion_changes([(0, 1.0, 0.5), (10, 12.0, -2.0)], 10.0, 1.0) == [(10.0, 9.0, 1.5)]
     rows = []
     for t, (z, c) in enumerate([("success", "success"), ("out_of_fov", "success"), ("success", "out_of_range")]):

@@ -98,3 +98,63 @@ def test_controller_failures_are_contained(vehicle, sim_cfg):
     r = run_trial(scenario(0.5), NaNs(), vehicle, sim_cfg)
     assert r.exit_status is ExitStatus.COMPLETED  # the plants hold hover on a non-finite command
     assert r.status_counts == {"bad+nonfinite": 50}
+
+
+class MotionRecorder(HoverController):
+    """Hover, and keep the newest UGV-motion message of each Observation."""
+
+    def __init__(self):
+        super().__init__()
+        self.seen = []
+
+    def step(self, obs) -> Command:
+        self.seen.append((obs.t_s, obs.ugv_history[-1]))
+        return super().step(obs)
+
+
+def test_odometry_source_feeds_the_ugv_agents_estimate(vehicle, sim_cfg):
+    from sim.config import load_sim_config
+
+    cfg = load_sim_config(ugv_motion_source="odometry")
+    assert cfg.ugv_motion.source == "odometry" and sim_cfg.ugv_motion.source == "truth"
+    sc = parse_config({
+        "name": "odo", "duration_s": 3.0, "seed": 5,
+        "ugv_motion": {"kind": "scripted", "commands": [
+            {"t_s": 0.0, "speed_m_s": 2.0, "yaw_rate_rad_s": 0.0},
+            {"t_s": 1.0, "speed_m_s": 4.0, "yaw_rate_rad_s": 0.5}]},
+        "reference": {"kind": "circle", "radius_m": 1.0, "rate_rad_s": 0.0, "height_m": 2.0},
+        "initial": {"ugv_speed_m_s": 2.0},
+    }, Scenario)
+    rec = MotionRecorder()
+    r = run_trial(sc, rec, vehicle, cfg)
+    assert r.exit_status is ExitStatus.COMPLETED
+    t_obs = np.array([t for t, _ in rec.seen])
+    msgs = [m for _, m in rec.seen]
+    stamps = np.array([m.stamp_s for m in msgs])
+    # warm at t = 0 thanks to the pre-roll: the initial speed, no acceleration
+    assert msgs[0].stamp_s == pytest.approx(0.0) and msgs[0].v_x == pytest.approx(2.0, abs=0.05)
+    assert abs(msgs[0].a_x) < 0.1
+    # every message is an estimate of an encoder reading, delivered after the latency
+    reading_stamps = np.concatenate([[0.0], r.series["encoder_ticks"][:, 0]])
+    assert np.all(np.min(np.abs(stamps[:, None] - reading_stamps[None, :]), axis=1) < 1e-9)
+    latency = cfg.ugv_motion.latency_s
+    sent = stamps > 0.0  # the first message (stamp 0) is delivered at once
+    assert np.all(t_obs[sent] - stamps[sent] >= latency - 1e-9) and np.all(t_obs - stamps <= latency + 0.02 + 1e-9)
+    # against the truth at the message stamps: close, and a_x lags the step at t = 1 s (a causal filter)
+    s = r.series
+    i = np.searchsorted(s["t"], stamps - 1e-9)
+    a_est = np.array([m.a_x for m in msgs])
+    w_est = np.array([m.omega_z for m in msgs])
+    late = stamps > 1.6
+    assert np.sqrt(np.mean((w_est[late] - s["ugv_omega_z"][i[late]]) ** 2)) < 0.05
+    assert np.sqrt(np.mean((a_est[stamps > 0.5] - s["ugv_a_x"][i[stamps > 0.5]]) ** 2)) < 0.6
+    rising = (stamps > 1.0) & (stamps <= 1.1) & (s["ugv_a_x"][i] > 2.0)
+    assert rising.sum() >= 4 and np.all(a_est[rising] < s["ugv_a_x"][i[rising]] - 1.0)
+    # the truth source follows the truth at once (noise only)
+    rec_t = MotionRecorder()
+    run_trial(sc, rec_t, vehicle, sim_cfg)
+    a_src = np.array([m.a_x for _, m in rec_t.seen])
+    stamps_t = np.array([m.stamp_s for _, m in rec_t.seen])
+    j = np.searchsorted(s["t"], stamps_t - 1e-9)
+    rising_t = (stamps_t > 1.0) & (stamps_t <= 1.1) & (s["ugv_a_x"][j] > 2.0)
+    assert rising_t.sum() >= 4 and np.all(np.abs(a_src[rising_t] - s["ugv_a_x"][j[rising_t]]) < 0.5)

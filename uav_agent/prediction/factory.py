@@ -7,10 +7,44 @@ does not import torch; building a 'tcn' predictor does (once per process, to rea
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
+from pydantic import Field, field_validator, model_validator
+
+from common.config import REPO_ROOT, StrictModel, resolve_config_path
 from uav_agent.prediction.base import TargetMotionPredictor
 
 PREDICTORS = ("zoh", "tcn")
+
+
+class PredictorChoice(StrictModel):
+    """The ``predictor:`` section of an agent's config: which forecast of the UGV's motion the MPC
+    gets. ``model``: a TCN checkpoint (absolute, or relative to the repository root); None = the
+    shipped model. A missing checkpoint fails at start-up, naming the field."""
+
+    kind: Literal["zoh", "tcn"] = Field("tcn", description="zoh: hold the latest a_x, omega_z; tcn: the learned forecast")
+    model: str | None = Field(None, description="TCN checkpoint (default: the shipped model)")
+
+    @field_validator("model")
+    @classmethod
+    def _model_exists(cls, v: str | None) -> str | None:
+        if v is not None:
+            resolve_config_path(v, REPO_ROOT, "predictor checkpoint")
+        return v
+
+    @model_validator(mode="after")
+    def _model_needs_tcn(self) -> "PredictorChoice":
+        if self.model is not None and self.kind != "tcn":
+            raise ValueError("predictor.model is only used with kind: tcn")
+        return self
+
+    @property
+    def model_path(self) -> Path | None:
+        return None if self.model is None else resolve_config_path(self.model, REPO_ROOT, "predictor checkpoint")
+
+    def build(self, horizon: int = 20, dt_s: float = 0.1, **kwargs) -> TargetMotionPredictor:
+        """The predictor (``make_predictor``)."""
+        return make_predictor(self.kind, horizon, dt_s, model_path=self.model_path, **kwargs)
 
 
 def make_predictor(name: str = "zoh", horizon: int = 20, dt_s: float = 0.1,
