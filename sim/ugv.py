@@ -18,6 +18,7 @@ import numpy as np
 
 from common.config import UGVConfig
 from common.mathutil import clamp
+from common.ugv_model import speed_yaw_rate_step, yaw_rate_limit  # noqa: F401 (re-exported)
 from sim.config import EncoderNoiseConfig
 
 
@@ -43,13 +44,6 @@ class UGVState:
     def v_N_in_W(self) -> np.ndarray:
         """Velocity of N's origin in W (3,), m/s."""
         return np.array([self.v_x * math.cos(self.yaw_rad), self.v_x * math.sin(self.yaw_rad), 0.0])
-
-
-def yaw_rate_limit(cfg: UGVConfig, v_x: float) -> float:
-    """Largest |omega_z| (rad/s) at speed v_x: min(yaw_rate_max, accel_max / |v_x|)."""
-    if abs(v_x) * cfg.yaw_rate_max_rad_s <= cfg.accel_max_m_s2:
-        return cfg.yaw_rate_max_rad_s
-    return cfg.accel_max_m_s2 / abs(v_x)
 
 
 def wheel_speeds(cfg: UGVConfig, v_x: float, omega_z: float) -> tuple[float, float]:
@@ -108,17 +102,8 @@ class UGVPlant:
         pose is integrated along the arc with the mean speed and yaw rate of the step."""
         if dt_s <= 0.0:
             raise ValueError(f"dt_s must be positive, got {dt_s}")
-        c, s = self.cfg, self.state
-        # speed: first-order toward the command, |dv/dt| <= accel_max
-        v_target = self._speed_cmd + (s.v_x - self._speed_cmd) * math.exp(-dt_s / c.speed_time_constant_s)
-        dv_max = c.accel_max_m_s2 * dt_s
-        v_new = s.v_x + min(max(v_target - s.v_x, -dv_max), dv_max)
-        # yaw rate: first-order toward the command, then |v w| <= accel_max (grip)
-        w_new = self._yaw_rate_cmd + (s.omega_z - self._yaw_rate_cmd) * math.exp(
-            -dt_s / c.yaw_rate_time_constant_s
-        )
-        lim = yaw_rate_limit(c, v_new)
-        w_new = min(max(w_new, -lim), lim)
+        s = self.state
+        v_new, w_new = speed_yaw_rate_step(self.cfg, s.v_x, s.omega_z, self._speed_cmd, self._yaw_rate_cmd, dt_s)
         # pose along the arc (exact for constant mean speed and yaw rate over the step)
         v_m, w_m = 0.5 * (s.v_x + v_new), 0.5 * (s.omega_z + w_new)
         dyaw = w_m * dt_s

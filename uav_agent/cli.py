@@ -137,6 +137,10 @@ def _eval(args) -> int:
     lo, hi = summary["reduction_at_2s_ci95"]
     print(f"E_c(2 s): TCN {summary['tcn'][-1]:.3f}, ZOH {summary['zoh'][-1]:.3f}; reduction {100 * red:.1f} % "
           f"(95 % CI {100 * lo:.1f} .. {100 * hi:.1f} %)")
+    if summary.get("held_command"):
+        ref = summary["held_command"]
+        print(f"held-command reference (true state + current command, no future switches): E_c(2 s) "
+              f"{ref['ec'][-1]:.3f}, reduction {100 * ref['reduction_at_2s']:.1f} %")
     print(f"wrote {args.out}/summary.json, {args.out}/ec.png")
     return 0
 

@@ -98,3 +98,41 @@ def test_ablation_command_and_pairing():
     assert (s["trials"], s["zoh_successes"], s["tcn_successes"]) == (3, 2, 2)
     assert (s["discordant_favor_tcn"], s["discordant_favor_zoh"]) == (1, 1)
     assert s["exceedance_rate"]["zoh"]["0.6"] == 1.0
+
+
+def test_held_command_forecast_is_the_plant_model():
+    from common.config import load_vehicle
+    from sim.ugv import UGVPlant
+    from uav_agent.prediction.config import WindowConfig
+    from uav_agent.prediction.evaluate import held_command_forecast
+
+    ugv, win = load_vehicle().ugv, WindowConfig()
+    states = [(2.0, 0.1, 8.0, -0.5), (9.0, 0.3, 9.0, 0.3), (6.0, -0.2, 0.0, 1.0)]  # v, w, v_cmd, w_cmd
+    v, w, vc, wc = (np.array(c) for c in zip(*states))
+    ref = held_command_forecast(ugv, v, w, vc, wc, win, 0.005)
+    assert ref.shape == (3, 20, 2)
+    for n, (v0, w0, v1, w1) in enumerate(states):
+        plant = UGVPlant(ugv, (0.0, 0.0), 0.0, v0_m_s=v0, omega0_rad_s=w0)
+        plant.set_command(v1, w1)
+        v_at = [plant.state.v_x]
+        for _ in range(400):
+            v_at.append(plant.step(0.005).v_x)
+        v_at = np.array(v_at)
+        k = 20 * np.arange(1, 21)  # 0.1 s = 20 steps of 5 ms; a_x over the 20 ms before
+        assert np.allclose(ref[n, :, 0], (v_at[k] - v_at[k - 4]) / 0.02, atol=1e-9)
+    assert np.allclose(ref[1], [0.0, 0.3])  # in steady state: no acceleration, the commanded yaw rate
+    assert np.all(ref[0, :5, 0] == pytest.approx(3.0))  # a big speed step: the acceleration limit
+    assert np.all(np.abs(ref[2, :, 1]) <= 1.0 + 1e-12)
+
+
+def test_eval_reports_the_held_command_reference_on_sim_logs_only(sim_log_path, tmp_path):
+    from uav_agent.prediction.data import read_log, write_log
+    from uav_agent.prediction.evaluate import evaluate_logs
+
+    s = evaluate_logs([sim_log_path], bootstrap=20)
+    ref = s["held_command"]
+    assert len(ref["ec"]) == 20 and ref["ec"][0] < s["zoh"][0]  # it knows the current command
+    assert ref["reduction_at_2s"] == pytest.approx(1 - ref["ec"][-1] / s["zoh"][-1])
+    seg = read_log(sim_log_path).segments[0]
+    plain = write_log(tmp_path / "robot.csv", {k: seg[k] for k in ("t", "v_x", "a_x", "omega_z")})
+    assert evaluate_logs([plain], bootstrap=20)["held_command"] is None

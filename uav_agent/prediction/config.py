@@ -227,6 +227,8 @@ class EvalConfig(StrictModel):
     block_s: float = Field(10.0, gt=0.0, description="bootstrap block length (s of prediction times)")
     confidence: float = Field(0.95, gt=0.0, lt=1.0)
     seed: int = Field(0, ge=0)
+    reference_dt_s: float = Field(0.005, gt=0.0, description="step of the held-command reference forecast "
+                                  "(simulated logs; a whole fraction of the frame period)")
 
 
 class PredictorConfig(StrictModel):

@@ -44,7 +44,8 @@ from scipy import signal
 from uav_agent.prediction.config import CHANNELS, LogConfig, PredictorConfig, PreprocessConfig, WindowConfig
 
 REQUIRED_COLUMNS = ("t", "v_x", "a_x", "omega_z")
-TRUTH_COLUMNS = ("v_x_true", "a_x_true", "omega_z_true")
+TRUTH_COLUMNS = ("v_x_true", "a_x_true", "omega_z_true", "speed_cmd", "yaw_rate_cmd")
+"""Kept when present (simulated logs): the plant's truth and the command it held."""
 
 
 class LogFormatError(ValueError):

@@ -10,6 +10,13 @@ data. TCN: the deployed path (buffer of the log's estimator output, network, inv
 clipping) at every frame with a full window and a full 2 s future; ZOH: the latest frame held.
 Both see the same inputs.
 
+Held-command reference (simulated logs only, i.e. with the ``v_x_true, omega_z_true, speed_cmd,
+yaw_rate_cmd`` columns of ``record-sim``): the UGV's own response model (``common.ugv_model``) run
+from the true (v_x, omega_z) at each prediction time with the command then in force held over the
+horizon. It knows what no predictor on the robot knows (the truth and the current command) but not
+the future command switches, so it shows how much of E_c is predictable from the motion itself;
+reported as ``held_command`` (E_c and reduction vs ZOH), not a target.
+
 95 % confidence intervals: paired circular moving-block bootstrap over prediction times
 (``eval.block_s`` blocks, ``eval.bootstrap_samples`` resamples, the same resample for TCN and
 ZOH), percentile intervals; also for ``reduction_at_2s`` = 1 - E_c,TCN(2 s) / E_c,ZOH(2 s).
@@ -22,8 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
-from uav_agent.prediction.config import PredictorConfig
+from common.config import UGVConfig
+from common.ugv_model import speed_yaw_rate_step
+from uav_agent.prediction.config import PredictorConfig, WindowConfig
 from uav_agent.prediction.data import make_windows, read_log
+
+REFERENCE_COLUMNS = ("v_x_true", "omega_z_true", "speed_cmd", "yaw_rate_cmd")
 
 
 def squared_normalized_errors(pred: np.ndarray, truth: np.ndarray, sigma: np.ndarray) -> np.ndarray:
@@ -56,15 +67,39 @@ def block_bootstrap(e_a: np.ndarray, e_b: np.ndarray, block: int, n_boot: int, s
     return ba, bb
 
 
-def evaluate_logs(log_paths, model_path=None, cfg: PredictorConfig | None = None, bootstrap: int | None = None) -> dict:
-    """The summary dict of ``run_eval`` (no files written)."""
+def held_command_forecast(ugv: UGVConfig, v_x: np.ndarray, omega_z: np.ndarray, speed_cmd: np.ndarray,
+                          yaw_rate_cmd: np.ndarray, window: WindowConfig, dt_s: float) -> np.ndarray:
+    """(n, H, 2) [a_x, omega_z] at lead times k * output_dt_s, k = 1..H, from the states (n,) (m/s,
+    rad/s) with the commands (n,) held; a_x is the mean over the frame period ending at each lead
+    time (as a 50 Hz reading sees it). ``dt_s`` must divide the frame period."""
+    per_frame = int(round(window.frame_dt_s / dt_s))
+    if per_frame < 1 or abs(per_frame * dt_s - window.frame_dt_s) > 1e-9:
+        raise ValueError(f"reference_dt_s {dt_s} must divide the frame period {window.frame_dt_s}")
+    per_out = per_frame * window.output_stride_frames
+    v, w = np.asarray(v_x, dtype=float).copy(), np.asarray(omega_z, dtype=float).copy()
+    out = np.zeros((v.shape[0], window.output_steps, 2))
+    v_hist = [v]
+    for step in range(1, window.output_steps * per_out + 1):
+        v, w = speed_yaw_rate_step(ugv, v, w, speed_cmd, yaw_rate_cmd, dt_s)
+        v_hist.append(v)
+        if step % per_out == 0:
+            k = step // per_out - 1
+            out[:, k, 0] = (v - v_hist[step - per_frame]) / window.frame_dt_s
+            out[:, k, 1] = w
+    return out
+
+
+def evaluate_logs(log_paths, model_path=None, cfg: PredictorConfig | None = None, bootstrap: int | None = None,
+                  ugv: UGVConfig | None = None) -> dict:
+    """The summary dict of ``run_eval`` (no files written). ``ugv``: the UGV model of the
+    held-command reference (default configs/vehicle.yaml's)."""
     from uav_agent.prediction.tcn import DEFAULT_MODEL_PATH, LoadedModel
 
     cfg = cfg or PredictorConfig()
     model = LoadedModel(model_path or DEFAULT_MODEL_PATH, backend="numpy")
     mcfg = model.cfg  # window and preprocessing as trained
     mcfg = mcfg.model_copy(update={"log": cfg.log})
-    xs, ys = [], []
+    xs, ys, refs = [], [], []
     n_frames = 0
     for p in log_paths:
         log = read_log(p, cfg.log, mcfg.window)
@@ -74,6 +109,10 @@ def evaluate_logs(log_paths, model_path=None, cfg: PredictorConfig | None = None
         xs.append(w.x)
         ys.append(w.y)
         n_frames += log.frames
+        if all(c in seg for seg in log.segments for c in REFERENCE_COLUMNS):
+            refs.append(_reference_for(log, w, mcfg.window, cfg.eval.reference_dt_s, ugv))
+        else:
+            refs.append(None)
     x, y = np.concatenate(xs), np.concatenate(ys)
     # sigma of the ground truth over the evaluation data: the filtered signals at the target times
     sigma = y.reshape(-1, y.shape[2]).std(axis=0)
@@ -97,8 +136,14 @@ def evaluate_logs(log_paths, model_path=None, cfg: PredictorConfig | None = None
             "tcn_rmse": np.sqrt(((y_tcn[:, :, ci] - y[:, :, ci]) ** 2).mean(axis=0)).tolist(),
             "zoh_rmse": np.sqrt(((y_zoh[:, :, ci] - y[:, :, ci]) ** 2).mean(axis=0)).tolist(),
         }
+    held = None
+    if refs and all(r is not None for r in refs):
+        ec_ref = ec_from_errors(squared_normalized_errors(np.concatenate(refs), y, sigma))
+        held = {"ec": ec_ref.tolist(), "reduction_at_2s": float(1.0 - ec_ref[-1] / ec_zoh[-1]),
+                "reduction": (1.0 - ec_ref / ec_zoh).tolist()}
     return {
         "horizons_s": list(mcfg.window.horizons_s),
+        "held_command": held,
         "tcn": ec_tcn.tolist(),
         "zoh": ec_zoh.tolist(),
         "tcn_ci95": ci_t.tolist(),
@@ -114,6 +159,24 @@ def evaluate_logs(log_paths, model_path=None, cfg: PredictorConfig | None = None
         "model": model.path,
         "bootstrap": {"samples": n_boot, "block_s": ev.block_s, "confidence": ev.confidence, "seed": ev.seed},
     }
+
+
+def _reference_for(log, w, window: WindowConfig, dt_s: float, ugv: UGVConfig | None) -> np.ndarray:
+    """The held-command forecast at each window's latest frame (its segment's truth and command)."""
+    if ugv is None:
+        from common.config import load_vehicle
+
+        ugv = load_vehicle().ugv
+    cols = {c: np.zeros(len(w)) for c in REFERENCE_COLUMNS}
+    for si, seg in enumerate(log.segments):
+        m = w.segment == si
+        if not m.any():
+            continue
+        i = np.clip(np.searchsorted(seg["t"], w.t_s[m] - 1e-9), 0, len(seg["t"]) - 1)
+        for c in REFERENCE_COLUMNS:
+            cols[c][m] = seg[c][i]
+    return held_command_forecast(ugv, cols["v_x_true"], cols["omega_z_true"], cols["speed_cmd"],
+                                 cols["yaw_rate_cmd"], window, dt_s)
 
 
 def run_eval(log_paths, out: str | Path, model_path=None, cfg: PredictorConfig | None = None,
@@ -144,6 +207,9 @@ def plot_ec(summary: dict, path: Path) -> Path:
         ci = np.asarray(summary[f"{key}_ci95"])
         ax.plot(h, summary[key], color=color, label=label, lw=1.8)
         ax.fill_between(h, ci[:, 0], ci[:, 1], color=color, alpha=0.2, lw=0)
+    if summary.get("held_command"):
+        ax.plot(h, summary["held_command"]["ec"], color="0.4", ls="--", lw=1.2,
+                label="held-command reference (sim truth)")
     ax.set_xlabel("prediction lead time h (s)")
     ax.set_ylabel(r"$E_c(h)$")
     red = summary["reduction_at_2s"]

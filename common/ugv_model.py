@@ -1,0 +1,37 @@
+"""THE UGV's speed and yaw-rate response (``UGVConfig``): the plant (``sim.ugv.UGVPlant``) steps it
+and the predictor evaluation's held-command reference forecast runs it; pure functions that take
+floats or numpy arrays (elementwise).
+
+Over a step of dt (s) with a held command (v_cmd m/s, w_cmd rad/s):
+
+    v' = v_cmd + (v - v_cmd) exp(-dt / tau_v),   then |v' - v| <= a_max dt          (speed)
+    w' = w_cmd + (w - w_cmd) exp(-dt / tau_w),   then |w'| <= min(w_max, a_max / |v'|)  (grip)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from common.config import UGVConfig
+
+
+def yaw_rate_limit(cfg: UGVConfig, v_x):
+    """Largest |omega_z| (rad/s) at speed v_x (m/s): min(yaw_rate_max, accel_max / |v_x|)."""
+    speed = np.abs(v_x)
+    lim = np.where(speed * cfg.yaw_rate_max_rad_s <= cfg.accel_max_m_s2, cfg.yaw_rate_max_rad_s,
+                   cfg.accel_max_m_s2 / np.maximum(speed, 1e-12))
+    return float(lim) if np.ndim(lim) == 0 else lim
+
+
+def speed_yaw_rate_step(cfg: UGVConfig, v_x, omega_z, v_cmd, w_cmd, dt_s: float):
+    """(v_x, omega_z) after dt_s (s) under the held command (module docstring); floats in, floats
+    out, arrays in, arrays out."""
+    v_target = v_cmd + (v_x - v_cmd) * np.exp(-dt_s / cfg.speed_time_constant_s)
+    dv_max = cfg.accel_max_m_s2 * dt_s
+    v_new = v_x + np.clip(v_target - v_x, -dv_max, dv_max)
+    w_new = w_cmd + (omega_z - w_cmd) * np.exp(-dt_s / cfg.yaw_rate_time_constant_s)
+    lim = yaw_rate_limit(cfg, v_new)
+    w_new = np.clip(w_new, -lim, lim)
+    if np.ndim(v_new) == 0 and np.ndim(w_new) == 0:
+        return float(v_new), float(w_new)
+    return v_new, w_new
