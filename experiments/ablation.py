@@ -237,6 +237,17 @@ def paired_events(rows: list[dict]) -> list[dict]:
     return out
 
 
+def event_exceedance(events: list[dict]) -> dict:
+    """Share of the paired command changes whose maximum error in the error window exceeds each
+    threshold, per predictor (the trial-level rate saturates when every trial has one hard change)."""
+    out = {}
+    for q in PREDICTOR_PAIR:
+        e = np.array([ev[f"max_error_{q}_m"] for ev in events], dtype=float)
+        e = e[np.isfinite(e)]
+        out[q] = {f"{th:.1f}": float(np.mean(e > th)) if e.size else math.nan for th in EXCEEDANCE_THRESHOLDS_M}
+    return out
+
+
 def run_ablation(args) -> int:
     from experiments.runner import run_parallel
     from experiments.summary import write_json, write_rows_csv
@@ -251,6 +262,8 @@ def run_ablation(args) -> int:
     wall = time.perf_counter() - t0
     summary = summarize(rows)
     events = paired_events(rows)
+    summary["event_exceedance_rate"] = event_exceedance(events)
+    summary["events"] = len(events)
     trial_wall = float(np.nanmean([r["wall_s"] for r in rows]))
     summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario),
                          "duration_s": args.duration, "workers": args.workers, "wall_s": wall,
@@ -279,7 +292,7 @@ def report(s: dict) -> str:
         "",
         f"{n} paired trials (seed {cfg['seed']}, scenario `{cfg['scenario']}`, duration "
         f"{cfg['duration_s'] or 'scenario default'} s), wall {cfg['wall_s']:.0f} s with {cfg['workers']} workers "
-        f"(mean {cfg['trial_wall_s_mean']:.0f} s per trial).",
+        f"(mean {cfg['trial_wall_s_mean']:.0f} s per trial); UGV-motion messages: {cfg.get('ugv_motion', 'configs/sim.yaml')}.",
         "",
         "| | ZOH | TCN | paper ZOH | paper TCN |",
         "|---|---|---|---|---|",
@@ -288,7 +301,12 @@ def report(s: dict) -> str:
         f"| mean RMSE (m) | {s['rmse_mean_zoh_m']:.3f} | {s['rmse_mean_tcn_m']:.3f} | 0.383 | 0.379 |",
     ]
     for th in ("0.6", "0.8", "1.0"):
-        lines.append(f"| max error > {th} m | {100 * ex['zoh'][th]:.1f} % | {100 * ex['tcn'][th]:.1f} % | | |")
+        lines.append(f"| trials with max error > {th} m | {100 * ex['zoh'][th]:.1f} % | {100 * ex['tcn'][th]:.1f} % | | |")
+    ev = s.get("event_exceedance_rate")
+    if ev:
+        for th in ("0.6", "0.8", "1.0"):
+            lines.append(f"| command changes with max error > {th} m (of {s['events']}) | {100 * ev['zoh'][th]:.1f} % | "
+                         f"{100 * ev['tcn'][th]:.1f} % | | |")
     lines += [
         "",
         f"Discordant pairs: {s['discordant_favor_tcn']} favor TCN, {s['discordant_favor_zoh']} favor ZOH; "

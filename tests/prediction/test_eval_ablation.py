@@ -98,6 +98,13 @@ def test_ablation_command_and_pairing():
     assert (s["trials"], s["zoh_successes"], s["tcn_successes"]) == (3, 2, 2)
     assert (s["discordant_favor_tcn"], s["discordant_favor_zoh"]) == (1, 1)
     assert s["exceedance_rate"]["zoh"]["0.6"] == 1.0
+    from experiments.ablation import event_exceedance
+
+    ev = event_exceedance([{"max_error_zoh_m": 0.9, "max_error_tcn_m": 0.5},
+                           {"max_error_zoh_m": 0.7, "max_error_tcn_m": float("nan")},
+                           {"max_error_zoh_m": 0.3, "max_error_tcn_m": 1.2}])
+    assert ev["zoh"] == pytest.approx({"0.6": 2 / 3, "0.8": 1 / 3, "1.0": 0.0})
+    assert ev["tcn"] == pytest.approx({"0.6": 0.5, "0.8": 0.5, "1.0": 0.5})  # the NaN is left out
 
 
 def test_held_command_forecast_is_the_plant_model():
