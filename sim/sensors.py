@@ -15,8 +15,9 @@ periods) per channel (pose p, v, q; image u_I, v_I and the visibility flag; gimb
 visibility test of ``common.camera.Camera`` (depth >= z_min and inside the image), the image
 coordinates holding the last seen values while the target is not visible, and the UGV-motion
 messages (v_x, a_x, omega_z) sampled with noise at 50 Hz (or the UGV agent's odometry estimates,
-``send_ugv``), delivered after a latency and kept as a short history. Noise is drawn in a fixed order every call, so two runs with the same seed see the
-same noise whatever the controller does.
+``send_ugv`` / ``OdometryMotionSource``), delivered after a latency and kept as a short history.
+Noise is drawn in a fixed order every call, so two runs with the same seed see the same noise
+whatever the controller does.
 """
 
 from __future__ import annotations

@@ -18,7 +18,8 @@ Checkpoint (``torch.save`` of plain tensors/lists/dicts; loaded with ``weights_o
      "standardization": {"mean": [a_x, omega_z], "std": [...]},
      "train_range": {"lo": [...], "hi": [...]},  # physical units, training targets
      "training": {epochs_run, best_epoch, val_loss, test_loss, zoh_val_loss, n_parameters, seed,
-                  data: {log, rows, frames, duration_s, windows}, wall_s, history: [[train, val], ...]}}
+                  data: {log, logs, rows, frames, duration_s, windows}, wall_s, history: [[train, val], ...],
+                  init: null | {path, best_epoch, val_loss, epochs_run, windows_per_epoch, data, init}}}
 """
 
 from __future__ import annotations
