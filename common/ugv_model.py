@@ -10,28 +10,38 @@ Over a step of dt (s) with a held command (v_cmd m/s, w_cmd rad/s):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from common.config import UGVConfig
 
 
+def _clip(x, lo, hi):
+    """np.clip for arrays; min/max for floats (the plant steps this twice per control period, and
+    numpy on scalars costs ~4x the whole step)."""
+    if isinstance(x, np.ndarray) or isinstance(lo, np.ndarray):
+        return np.clip(x, lo, hi)
+    return min(max(x, lo), hi)
+
+
 def yaw_rate_limit(cfg: UGVConfig, v_x):
     """Largest |omega_z| (rad/s) at speed v_x (m/s): min(yaw_rate_max, accel_max / |v_x|)."""
-    speed = np.abs(v_x)
-    lim = np.where(speed * cfg.yaw_rate_max_rad_s <= cfg.accel_max_m_s2, cfg.yaw_rate_max_rad_s,
-                   cfg.accel_max_m_s2 / np.maximum(speed, 1e-12))
-    return float(lim) if np.ndim(lim) == 0 else lim
+    speed = abs(v_x)
+    if isinstance(speed, np.ndarray):
+        return np.where(speed * cfg.yaw_rate_max_rad_s <= cfg.accel_max_m_s2, cfg.yaw_rate_max_rad_s,
+                        cfg.accel_max_m_s2 / np.maximum(speed, 1e-12))
+    if speed * cfg.yaw_rate_max_rad_s <= cfg.accel_max_m_s2:
+        return cfg.yaw_rate_max_rad_s
+    return cfg.accel_max_m_s2 / speed
 
 
 def speed_yaw_rate_step(cfg: UGVConfig, v_x, omega_z, v_cmd, w_cmd, dt_s: float):
     """(v_x, omega_z) after dt_s (s) under the held command (module docstring); floats in, floats
     out, arrays in, arrays out."""
-    v_target = v_cmd + (v_x - v_cmd) * np.exp(-dt_s / cfg.speed_time_constant_s)
+    v_target = v_cmd + (v_x - v_cmd) * math.exp(-dt_s / cfg.speed_time_constant_s)
     dv_max = cfg.accel_max_m_s2 * dt_s
-    v_new = v_x + np.clip(v_target - v_x, -dv_max, dv_max)
-    w_new = w_cmd + (omega_z - w_cmd) * np.exp(-dt_s / cfg.yaw_rate_time_constant_s)
+    v_new = v_x + _clip(v_target - v_x, -dv_max, dv_max)
+    w_new = w_cmd + (omega_z - w_cmd) * math.exp(-dt_s / cfg.yaw_rate_time_constant_s)
     lim = yaw_rate_limit(cfg, v_new)
-    w_new = np.clip(w_new, -lim, lim)
-    if np.ndim(v_new) == 0 and np.ndim(w_new) == 0:
-        return float(v_new), float(w_new)
-    return v_new, w_new
+    return v_new, _clip(w_new, -lim, lim)

@@ -18,7 +18,7 @@ import numpy as np
 
 from common.config import UGVConfig
 from common.mathutil import clamp
-from common.ugv_model import speed_yaw_rate_step, yaw_rate_limit  # noqa: F401 (re-exported)
+from common.ugv_model import speed_yaw_rate_step, yaw_rate_limit
 from sim.config import EncoderNoiseConfig
 
 
