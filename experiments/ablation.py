@@ -135,17 +135,9 @@ class AblationJob:
 def run_ablation_job(job: AblationJob) -> dict:
     """Run the trial (``sim.closed_loop.run_trial``, COPA with ``make_predictor(job.predictor)``);
     return the trial's metrics row with its max error and its motion-change events."""
-    from common.config import load_vehicle
-    from sim.closed_loop import run_trial
-    from sim.config import load_sim_config
-    from sim.scenario import Scenario
-    from experiments.trial import controller_factory
+    from experiments.trial import simulate
 
-    vehicle = load_vehicle(job.vehicle_path)
-    sim_cfg = load_sim_config(job.sim_path, job.ugv_motion)
-    scenario = Scenario.model_validate(job.scenario)
-    factory = controller_factory(job.method, vehicle, job.predictor, model_path=job.model_path)
-    result = run_trial(scenario, factory, vehicle, sim_cfg, record=True)
+    vehicle, scenario, result = simulate(job, record=True, model_path=job.model_path)
     s = result.series
     err = np.linalg.norm(s["p_rel"] - s["p_ref"], axis=1)
     u = vehicle.ugv

@@ -46,16 +46,24 @@ def controller_factory(method: str, vehicle, predictor: str = "zoh", model_path:
     return factory
 
 
-def run_job(job: TrialJob) -> dict:
-    """Run the trial; return a flat row of metrics (+ 'uv' (N, 2) float32, + 'series')."""
+def simulate(job, record: bool, model_path: str | None = None):
+    """(vehicle, scenario, ``sim.closed_loop.TrialResult``) of a job's trial: the job's configs,
+    its UGV-motion source, ``job.method`` with ``job.predictor`` (a TrialJob or an AblationJob)."""
     from common.config import load_vehicle
     from sim.closed_loop import run_trial
     from sim.config import load_sim_config
     from sim.scenario import Scenario
+
     vehicle = load_vehicle(job.vehicle_path)
     sim_cfg = load_sim_config(job.sim_path, job.ugv_motion)
     scenario = Scenario.model_validate(job.scenario)
-    result = run_trial(scenario, controller_factory(job.method, vehicle, job.predictor), vehicle, sim_cfg, record=job.keep_series)
+    factory = controller_factory(job.method, vehicle, job.predictor, model_path=model_path)
+    return vehicle, scenario, run_trial(scenario, factory, vehicle, sim_cfg, record=record)
+
+
+def run_job(job: TrialJob) -> dict:
+    """Run the trial; return a flat row of metrics (+ 'uv' (N, 2) float32, + 'series')."""
+    _, scenario, result = simulate(job, record=job.keep_series)
     m = result.metrics
     row = {
         "trial": job.trial,
