@@ -86,7 +86,7 @@ def run_bench(args) -> int:
         out["predictor_ms"] = bench_predictor(n=2000)
     if "ugv_link" not in skip:
         try:
-            from ugv_agent.bench import bench_ugv_link
+            from experiments.bench_ugv import bench_ugv_link
         except ModuleNotFoundError:
             out["ugv_link_ms"] = None
         else:

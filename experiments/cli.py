@@ -15,6 +15,8 @@ COMMAND_MODULES = (
     "ugv_agent.cli",
     "uav_agent.cli",
 )
+# modules whose ``extend(subparsers)`` adds subcommands to parsers registered above
+EXTENSION_MODULES = ("experiments.predictor_cli",)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,7 +30,14 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # package without commands yet
             raise
         mod.register(sub)
+    for name in EXTENSION_MODULES:
+        importlib.import_module(name).extend(sub)
     return parser
+
+
+# third-party modules of the optional extras (pyproject.toml): a robot install has none of them
+EXTRA_OF_MODULE = {"rotorpy": "sim", "matplotlib": "sim", "rich": "sim", "optuna": "sim", "dask": "sim",
+                   "distributed": "sim", "torch": "train"}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,6 +50,14 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except ModuleNotFoundError as err:
+        root = (err.name or "").split(".")[0]
+        if root not in EXTRA_OF_MODULE:
+            raise
+        extra = EXTRA_OF_MODULE[root]
+        print(f"{parser.prog} {args.command}: needs the [{extra}] extra (module {root!r} is not installed): "
+              f"pip install 'copa[{extra}]'", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

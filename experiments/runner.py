@@ -11,8 +11,6 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Callable, Iterable, TypeVar
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
 J = TypeVar("J")
 R = TypeVar("R")
 
@@ -21,9 +19,11 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def _progress() -> Progress:
+def _progress():
     """A live bar on a terminal; elsewhere (logs, CI) rich prints nothing live, so run_parallel
-    also prints one line per finished job."""
+    also prints one line per finished job. (rich is imported here: a robot install has none.)"""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
     return Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),

@@ -1,11 +1,14 @@
-"""``copa predictor record-sim | train | eval`` (argparse only at this edge; torch imported lazily).
+"""``copa predictor train | bench`` (argparse only at this edge; torch imported lazily).
 
 Registered by ``experiments.cli`` (``register(subparsers)``); each subcommand sets ``func(args)``.
+The simulator-side subcommands (``record-sim``, ``eval``: they need ``sim`` / matplotlib) are
+added to the same ``predictor`` parser by ``experiments.predictor_cli``.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -13,18 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     pred = sub.add_parser("predictor", help="the learned target-motion predictor: simulated logs, training, evaluation")
     psub = pred.add_subparsers(dest="predictor_command", metavar="COMMAND")
 
-    rec = psub.add_parser("record-sim", help="simulate UGV motion under randomized commands; write a motion log (CSV)")
-    rec.add_argument("--minutes", type=float, default=60.0, help="simulated minutes (default 60)")
-    rec.add_argument("--seed", type=int, default=0)
-    rec.add_argument("--out", type=Path, required=True, help="CSV file to write")
-    rec.add_argument("--profile", default=None,
-                     help="command profile in configs/predictor.yaml record_sim.profiles (default: record_sim.default_profile)")
-    _add_config(rec)
-    rec.add_argument("--vehicle", default="vehicle.yaml", help="vehicle config (UGV geometry and envelope)")
-    rec.add_argument("--sim-config", default="sim.yaml", help="simulator config (encoder noise, rates)")
-    rec.set_defaults(func=_record_sim)
-
-    tr = psub.add_parser("train", help="train the TCN on a motion log; writes DIR/model.pt and DIR/history.csv")
+    tr = psub.add_parser("train", help="train the TCN on a motion log; writes DIR/model.pt (checkpoint), DIR/model.npz (deployment) and DIR/history.csv")
     tr.add_argument("--data", type=Path, required=True, action="append",
                     help="motion log (CSV, see uav_agent/prediction/README.md); repeat for several logs, each split "
                          "80/15/5 chronologically on its own")
@@ -39,17 +31,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: train.num_threads)")
     tr.add_argument("--seed", type=int, default=None, help="override train.seed")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar (logs only)")
-    _add_config(tr)
+    add_config_option(tr)
     tr.set_defaults(func=_train)
 
-    ev = psub.add_parser("eval", help="E_c(h) of the TCN and ZOH on a held-out log, with block-bootstrap CIs")
-    ev.add_argument("--log", type=Path, required=True, action="append",
-                    help="held-out motion log (CSV); repeat to pool several logs")
-    ev.add_argument("--out", type=Path, required=True, help="output folder (summary.json, ec.png)")
-    ev.add_argument("--model", type=Path, default=None, help="checkpoint (default: the shipped model)")
-    ev.add_argument("--bootstrap", type=int, default=None, help="bootstrap resamples (default: eval.bootstrap_samples)")
-    _add_config(ev)
-    ev.set_defaults(func=_eval)
+    ex = psub.add_parser("export", help="write a checkpoint's torch-free deployment file (.npz) for the robot")
+    ex.add_argument("--model", type=Path, required=True, help="training checkpoint (.pt)")
+    ex.add_argument("--out", type=Path, default=None, help="deployment file to write (default: beside the checkpoint, .npz)")
+    ex.set_defaults(func=_export)
 
     bench = psub.add_parser("bench", help="predictor_ms {p50, p99}: one window on one CPU core")
     bench.add_argument("--model", type=Path, default=None)
@@ -59,33 +47,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     pred.set_defaults(func=lambda a: (pred.print_help(), 2)[1])
 
 
-def _add_config(p: argparse.ArgumentParser) -> None:
+def add_config_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default="predictor.yaml", help="predictor config (default: configs/predictor.yaml)")
 
 
-def _load_cfg(args):
+def load_cfg(args):
     from uav_agent.prediction.config import load_predictor_config
 
     return load_predictor_config(args.config)
 
 
-def _record_sim(args) -> int:
-    from uav_agent.prediction.data import write_log
-    from uav_agent.prediction.simlog import describe_log, simulate_log
-
-    cfg = _load_cfg(args)
-    if args.minutes <= 0:
-        raise SystemExit("--minutes must be positive")
-    cols = simulate_log(args.minutes, args.seed, args.profile, cfg, args.vehicle, args.sim_config)
-    path = write_log(args.out, cols, formats={"left_ticks": "%d", "right_ticks": "%d"})
-    print(f"wrote {path}: {describe_log(cols)} (profile {args.profile or cfg.record_sim.default_profile}, seed {args.seed})")
-    return 0
-
-
 def _train(args) -> int:
     from uav_agent.prediction.data import LogFormatError, build_dataset, read_log
 
-    cfg = _load_cfg(args)
+    cfg = load_cfg(args)
     upd = {}
     if args.windows_per_epoch is not None:
         upd["windows_per_epoch"] = args.windows_per_epoch
@@ -123,25 +98,15 @@ def _train(args) -> int:
     return 0
 
 
-def _eval(args) -> int:
-    from uav_agent.prediction.data import LogFormatError
-    from uav_agent.prediction.evaluate import run_eval
+def _export(args) -> int:
+    from uav_agent.prediction.train import CheckpointError, export_deployment
 
-    cfg = _load_cfg(args)
     try:
-        summary = run_eval(args.log, args.out, args.model, cfg, bootstrap=args.bootstrap)
-    except LogFormatError as err:
-        print(f"error: {err}")
+        path = export_deployment(args.model, args.out)
+    except CheckpointError as err:
+        print(f"copa predictor export: {err}", file=sys.stderr)
         return 2
-    red = summary["reduction_at_2s"]
-    lo, hi = summary["reduction_at_2s_ci95"]
-    print(f"E_c(2 s): TCN {summary['tcn'][-1]:.3f}, ZOH {summary['zoh'][-1]:.3f}; reduction {100 * red:.1f} % "
-          f"(95 % CI {100 * lo:.1f} .. {100 * hi:.1f} %)")
-    if summary.get("held_command"):
-        ref = summary["held_command"]
-        print(f"held-command reference (true state + current command, no future switches): E_c(2 s) "
-              f"{ref['ec'][-1]:.3f}, reduction {100 * ref['reduction_at_2s']:.1f} %")
-    print(f"wrote {args.out}/summary.json, {args.out}/ec.png")
+    print(f"wrote {path}")
     return 0
 
 

@@ -5,7 +5,7 @@ import subprocess
 import pytest
 
 from common.config import REPO_ROOT
-from ugv_agent.loopback import copa_command, endpoint, free_tcp_port
+from sim.loopback import copa_command, endpoint, free_tcp_port
 
 pytestmark = pytest.mark.integration
 

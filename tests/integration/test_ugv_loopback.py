@@ -10,7 +10,7 @@ on 127.0.0.1, observed from this (third) process.
 - the agent's liveliness token disappears when the agent is killed (SIGKILL).
 
 Free ports are picked at run time, multicast scouting is off, every wait is bounded and both
-processes are always stopped (``ugv_agent.loopback.LoopbackUGV``).
+processes are always stopped (``sim.loopback.LoopbackUGV``).
 """
 
 import math
@@ -23,7 +23,7 @@ import pytest
 
 from common.topics import liveliness_key, topic
 from common.transport import ZenohTransport
-from ugv_agent.loopback import LoopbackUGV, wait_until
+from sim.loopback import LoopbackUGV, wait_until
 from ugv_agent.odometry import ESTIMATOR_RMSE_BOUNDS
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(90)]

@@ -22,7 +22,7 @@ def tiny_cfg() -> PredictorConfig:
 @pytest.fixture(scope="session")
 def sim_log_path(tmp_path_factory):
     from uav_agent.prediction.data import write_log
-    from uav_agent.prediction.simlog import simulate_log
+    from sim.ugv_log import simulate_log
 
     cols = simulate_log(minutes=2.0, seed=3)
     return write_log(tmp_path_factory.mktemp("logs") / "sim.csv", cols, formats={"left_ticks": "%d", "right_ticks": "%d"})

@@ -41,7 +41,7 @@ def test_record_sim_log_is_readable(sim_log_path):
 
 def test_command_profile_switching():
     from uav_agent.prediction.config import load_predictor_config
-    from uav_agent.prediction.simlog import command_profile
+    from sim.ugv_log import command_profile
 
     prof = load_predictor_config().record_sim.profiles["periodic10"]
     s, w, sw = command_profile(prof, 60.0, 0.01, np.random.default_rng(0), 10.0)
@@ -58,18 +58,17 @@ def test_mcnemar_matches_paper():
 
 
 def test_cli_registers_predictor_commands():
-    import argparse
+    from experiments.cli import build_parser
 
-    from uav_agent.cli import register
-
-    parser = argparse.ArgumentParser()
-    register(parser.add_subparsers(dest="command"))
+    parser = build_parser()  # uav_agent.cli's predictor commands + experiments.predictor_cli's
     a = parser.parse_args(["predictor", "train", "--data", "x.csv", "--out", "d", "--epochs", "3", "--device", "cpu"])
     assert a.epochs == 3 and callable(a.func)
     a = parser.parse_args(["predictor", "eval", "--log", "a.csv", "--log", "b.csv", "--out", "d"])
     assert [str(p) for p in a.log] == ["a.csv", "b.csv"]
     a = parser.parse_args(["predictor", "record-sim", "--minutes", "1", "--seed", "2", "--out", "f.csv"])
     assert a.minutes == 1.0 and callable(a.func)
+    a = parser.parse_args(["predictor", "export", "--model", "m.pt"])
+    assert str(a.model) == "m.pt" and a.out is None and callable(a.func)
 
 
 def test_ablation_command_and_pairing():

@@ -93,3 +93,28 @@ def test_fine_tune_starts_from_the_checkpoint_and_keeps_its_standardization(trai
     bigger = cfg1.model_copy(update={"model": cfg1.model.model_copy(update={"channels": [16, 16, 16, 32]})})
     with pytest.raises(ValueError, match="model settings differ"):
         train(ds2, bigger, None, progress=False, log=lambda s: None, init=out / "model.pt")
+
+
+def test_training_writes_a_deployment_file_that_predicts_exactly_like_the_checkpoint(trained, tiny_cfg, tmp_path):
+    """model.npz (numpy, no torch) beside model.pt: same config, same outputs; bad files named."""
+    import numpy as np
+
+    from uav_agent.prediction.deploy import DeploymentError, load_deployment
+    from uav_agent.prediction.tcn import LoadedModel
+    from uav_agent.prediction.train import export_deployment
+
+    res, _, out = trained
+    cfg = tiny_cfg
+    npz = out / "model.npz"
+    assert npz.is_file()
+    pt, dep = LoadedModel(res.path), LoadedModel(npz)
+    x = np.random.default_rng(1).normal(size=(32, cfg.window.input_frames, 2)).astype(np.float32)
+    assert np.array_equal(pt.predict(x), dep.predict(x))
+    assert dep.cfg == pt.cfg and dep.n_parameters == pt.n_parameters and dep.training["best_epoch"] >= 0
+    assert export_deployment(res.path, tmp_path / "again.npz").is_file()
+    assert load_deployment(tmp_path / "again.npz").n_parameters == pt.n_parameters
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(DeploymentError, match="bad.npz"):
+        load_deployment(tmp_path / "bad.npz")
+    with pytest.raises(ValueError, match="numpy backend only"):
+        LoadedModel(npz, backend="torch")

@@ -9,7 +9,7 @@ import pytest
 from common.messages import UGVMotionEstimate
 from common.topics import TOPICS, topic
 from common.transport import TransportConfig, ZenohTransport, zenoh_config
-from ugv_agent.loopback import endpoint, free_tcp_port, wait_until
+from sim.loopback import endpoint, free_tcp_port, wait_until
 
 pytestmark = pytest.mark.integration
 

@@ -16,7 +16,7 @@ from ugv_agent.encoders import (
     nmea_checksum,
     parse_line,
 )
-from ugv_agent.loopback import wait_until
+from sim.loopback import wait_until
 
 WAIT_S = 3.0
 

@@ -50,7 +50,7 @@ class PredictorChoice(StrictModel):
 def make_predictor(name: str = "zoh", horizon: int = 20, dt_s: float = 0.1,
                    model_path: str | Path | None = None, **kwargs) -> TargetMotionPredictor:
     """'zoh': ``ZOHPredictor``; 'tcn': ``TCNPredictor`` with ``model_path`` (default: the shipped
-    model ``uav_agent/prediction/models/tcn_sim.pt``). horizon (steps) and dt_s (s) must match the
+    model ``uav_agent/prediction/models/tcn_sim.npz``, its deployment file). horizon (steps) and dt_s (s) must match the
     MPC's (20, 0.1 s). ``kwargs`` go to the predictor's constructor (e.g. ``max_extrapolation_s``
     for 'zoh', ``backend`` for 'tcn')."""
     if name == "zoh":

@@ -15,8 +15,9 @@ half a frame after the last accepted one is skipped (faster streams are decimate
 frames up to ``inference.max_frame_gap_s`` are filled by holding the last value; a longer gap,
 or time going backwards, restarts the buffer.
 
-Torch is imported only to read the checkpoint (and for the 'torch' backend); the default 'numpy'
-backend runs ``fast.NumpyTCN``.
+The shipped model is a deployment file (``deploy``, .npz) that the default 'numpy' backend runs
+(``fast.NumpyTCN``) without torch; torch is imported only to read a training checkpoint (.pt) and
+for the 'torch' backend.
 """
 
 from __future__ import annotations
@@ -35,37 +36,54 @@ from uav_agent.prediction.base import TargetMotionPredictor
 from uav_agent.prediction.config import CHANNELS, InferenceConfig, PredictorConfig
 from uav_agent.prediction.data import Standardizer, clip_range
 
-DEFAULT_MODEL_PATH = Path(__file__).resolve().parent / "models" / "tcn_sim.pt"
+DEFAULT_MODEL_PATH = Path(__file__).resolve().parent / "models" / "tcn_sim.npz"
+"""The shipped model's deployment file (numpy, no torch); its training checkpoint is the .pt beside it."""
 
 
 class LoadedModel:
-    """A checkpoint ready for inference: ``predict(x (B, T, 2) physical) -> (B, H, 2) physical,
-    clipped``; plus the config it was trained with and its training record."""
+    """A model ready for inference: ``predict(x (B, T, 2) physical) -> (B, H, 2) physical,
+    clipped``; plus the config it was trained with and its training record.
+
+    ``path``: a deployment file (``.npz``, ``deploy``: numpy backend, no torch needed) or a
+    training checkpoint (``.pt``: needs torch; the 'torch' backend needs one)."""
 
     def __init__(self, path: str | Path, backend: str = "numpy", clip_widen_fraction: float | None = None):
-        from uav_agent.prediction.train import load_checkpoint
+        from uav_agent.prediction.fast import NumpyTCN
 
-        model, cfg, ckpt = load_checkpoint(path)
+        if Path(path).suffix == ".npz":
+            from uav_agent.prediction.deploy import load_deployment
+
+            if backend != "numpy":
+                raise ValueError(f"{path}: a deployment file runs on the numpy backend only (the torch backend "
+                                 "needs the .pt checkpoint)")
+            dep = load_deployment(path)
+            cfg, std, tr, training, n_params = (dep.cfg, dep.standardization, dep.train_range, dep.training,
+                                                dep.n_parameters)
+            self._net = NumpyTCN(dep.weights)
+        else:
+            from uav_agent.prediction.train import load_checkpoint
+
+            model, cfg, ckpt = load_checkpoint(path)
+            std, tr, training, n_params = (ckpt["standardization"], ckpt["train_range"], ckpt.get("training", {}),
+                                           model.n_parameters())
+            if backend == "numpy":
+                from uav_agent.prediction.network import export_numpy
+
+                self._net = NumpyTCN(export_numpy(model))
+            elif backend == "torch":
+                self._model = model
+                self._net = self._torch_forward
+            else:
+                raise ValueError(f"unknown backend {backend!r} (numpy | torch)")
         self.path = str(path)
         self.cfg: PredictorConfig = cfg
-        self.training: dict = ckpt.get("training", {})
-        self.standardizer = Standardizer.from_dict(ckpt["standardization"])
-        tr = ckpt["train_range"]
+        self.training: dict = training
+        self.standardizer = Standardizer.from_dict(std)
         self.train_range = (np.asarray(tr["lo"], float), np.asarray(tr["hi"], float))
         f = cfg.inference.clip_widen_fraction if clip_widen_fraction is None else clip_widen_fraction
         self.clip_lo, self.clip_hi = clip_range(self.train_range, f)
         self.backend = backend
-        self.n_parameters = model.n_parameters()
-        if backend == "numpy":
-            from uav_agent.prediction.fast import NumpyTCN
-            from uav_agent.prediction.network import export_numpy
-
-            self._net = NumpyTCN(export_numpy(model))
-        elif backend == "torch":
-            self._model = model
-            self._net = self._torch_forward
-        else:
-            raise ValueError(f"unknown backend {backend!r} (numpy | torch)")
+        self.n_parameters = n_params
         self._mean32 = self.standardizer.mean.astype(np.float32)
         self._std32 = self.standardizer.std.astype(np.float32)
 

@@ -235,6 +235,7 @@ def train(dataset: Dataset, cfg: PredictorConfig, out_dir: str | Path | None = N
     path = None
     if out_dir is not None:
         path = save_checkpoint(ckpt, Path(out_dir) / "model.pt")
+        export_deployment(path)
         log(f"best epoch {best['epoch']}: val loss {best['val']:.4f} (ZOH {zoh_val:.4f}); test loss "
             f"{test_loss:.4f} (ZOH {ckpt['training']['zoh_test_loss']:.4f}); wrote {path}")
     return TrainResult(model, ckpt, path)
@@ -332,6 +333,17 @@ def save_checkpoint(ckpt: dict, path: str | Path) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
     torch.save(ckpt, p)
     return p
+
+
+def export_deployment(checkpoint: str | Path, out: str | Path | None = None) -> Path:
+    """Write the torch-free deployment file (``deploy``) of a checkpoint; default: beside it (.npz)."""
+    from uav_agent.prediction.deploy import save_deployment
+    from uav_agent.prediction.network import export_numpy
+
+    model, cfg, ckpt = load_checkpoint(checkpoint)
+    out = Path(checkpoint).with_suffix(".npz") if out is None else Path(out)
+    return save_deployment(out, export_numpy(model), cfg, ckpt["standardization"], ckpt["train_range"],
+                           ckpt.get("training", {}), model.n_parameters())
 
 
 class CheckpointError(ValueError):

@@ -1,7 +1,7 @@
 """``ugv_link_ms``: one-way latency of the UGV motion message between processes over Zenoh.
 
 ``bench_ugv_link()`` starts ``copa sim ugv`` and ``copa ugv`` as separate processes on
-127.0.0.1 (``ugv_agent.loopback``), subscribes from this process, and measures for each motion
+127.0.0.1 (``sim.loopback``), subscribes from this process, and measures for each motion
 message ``time.time()`` at receipt minus the message's ``sent_s`` (stamped by the agent's
 publisher just before sending). All three processes share the machine's clock, so this is the
 true one-way latency (agent serialization + Zenoh + this process's decode). Target: p99 <= 5 ms.
@@ -16,7 +16,7 @@ import numpy as np
 
 from common.topics import topic
 from common.transport import ZenohTransport
-from ugv_agent.loopback import LoopbackUGV, wait_until
+from sim.loopback import LoopbackUGV, wait_until
 
 START_TIMEOUT_S = 30.0  # processes up and a first valid estimate received
 TARGET_P99_MS = 5.0
