@@ -24,9 +24,10 @@ class ConfigError(ValueError):
 
 
 class StrictModel(BaseModel):
-    """Base for every config model: unknown fields are errors, values are validated on assignment."""
+    """Base for every config model: unknown fields are errors, values are validated on assignment,
+    and no float may be infinite or NaN (``.inf`` in a YAML file is an error, never "disabled")."""
 
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False, allow_inf_nan=False)
 
 
 M = TypeVar("M", bound=BaseModel)
@@ -46,6 +47,13 @@ def parse_config(data: Any, model: type[M], source: str = "<dict>") -> M:
         return model.model_validate(data if data is not None else {})
     except ValidationError as err:
         raise ConfigError(_format_validation_error(err, source)) from None
+
+
+def with_overrides(model: M, source: str = "override", **fields: Any) -> M:
+    """A copy of ``model`` with ``fields`` replaced and the whole model validated again (pydantic's
+    ``model_copy(update=...)`` skips validation, so a bad CLI override would slip through); raises
+    ConfigError naming the field."""
+    return parse_config({**model.model_dump(), **fields}, type(model), source)
 
 
 def load_yaml(path: str | Path) -> Any:
