@@ -25,15 +25,18 @@ class UGVMotion:
 class Observation:
     """What a controller receives each cycle.
 
-    x_rel: (13,) measured relative state in the layout of ``common.model`` (p_B_in_N, v_B_in_N,
-    q_N_B wxyz, u_I px, v_I px, gimbal_angle rad). When ``target_visible`` is False, u_I and v_I
-    hold the last seen values. ugv_history: recent UGV motion samples, oldest first (50 Hz).
+    x_rel: (13,) measured (or estimated) relative state in the layout of ``common.model``
+    (p_B_in_N, v_B_in_N, q_N_B wxyz, u_I px, v_I px, gimbal_angle rad). When ``target_visible``
+    is False, u_I and v_I hold the last seen values (or the estimate's projection).
+    ugv_history: recent UGV motion samples, oldest first (50 Hz). time_since_seen_s: how long the
+    target has been unseen (s; 0 while visible, inf if never seen).
     """
 
     t_s: float
     x_rel: np.ndarray
     target_visible: bool
     ugv_history: tuple[UGVMotion, ...]
+    time_since_seen_s: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -1,17 +1,21 @@
-"""One closed-loop trial: plants + sensors + a controller at the controller rate (100 Hz).
+"""One closed-loop trial: the plants, the UAV's sensors and the UAV pipeline at the controller rate.
 
-Each controller period k (t = k / controller_hz):
+The trial hosts ``uav_agent.pipeline.UAVPipeline`` — the object ``copa uav`` runs on the robot —
+around the method's controller, so an experiment measures the code that flies. Each controller
+period k (t = k / controller_hz) runs four steps:
 
-1. truth: the relative state of B in N from the world truth (``sim.sensors.relative_truth``);
-   recorded; the trial ends if a state is non-finite (NONFINITE), the UAV is below the minimum
-   height (CRASHED), the horizontal UAV-UGV distance exceeds the limit (OUT_OF_RANGE) or t reached
-   the duration (COMPLETED);
-2. the UGV-motion message (every controller_hz / ugv_motion_hz periods: truth + noise, or the UGV
-   agent's odometry estimate from the wheel encoders, ``ugv_motion.source``) and the Observation;
-3. ``controller.step(obs) -> Command`` (timed; an exception ends the trial: CONTROLLER_ERROR);
-4. the plants over the period in physics steps: UGV (scenario command schedule), gimbal servo
-   (rate command), quadrotor (thrust + body rates through rotorpy's rate loop); the wheel
-   encoders are read at the UGV-motion rate.
+1. record (``TrialRecorder.sample``): the relative state of B in N from the world truth
+   (``sim.sensors.relative_truth``); the trial ends if a state is non-finite (NONFINITE), the UAV
+   is below the minimum height (CRASHED), the horizontal UAV-UGV distance exceeds the limit
+   (OUT_OF_RANGE) or t reached the duration (COMPLETED);
+2. sense (``TrialSensors.sense``): what reaches the UAV by t is pushed into the pipeline: the
+   UGV-motion messages (every controller_hz / ugv_motion_hz periods: truth + noise, or the UGV
+   agent's odometry estimate from the wheel encoders, ``ugv_motion.source``, delivered after their
+   latency) and, with ``truth`` perception, the measured relative state;
+3. control: ``pipeline.step(t) -> Command`` (timed; an exception ends the trial: CONTROLLER_ERROR);
+4. plant (``SimWorld.advance``): the plants over the period in physics steps: UGV (scenario
+   command schedule), gimbal servo (rate command), quadrotor (thrust + body rates through
+   rotorpy's rate loop); the wheel encoders are read at the UGV-motion rate.
 
 Every loop is bounded by the duration; nothing here waits on wall-clock time.
 """
@@ -28,16 +32,18 @@ import numpy as np
 
 from common.camera import Camera
 from common.config import VehicleConfig
-from common.interfaces import Command, Controller
+from common.interfaces import Command, Controller, Observation
 from common.model import IX_P, IX_Q, IX_THETA, IX_UI, IX_V, IX_VI, NX, ModelParams
 from common.reference import Reference
 from sim.config import SimConfig
 from sim.gimbal import GimbalServo
-from sim.metrics import ExitStatus, TrialMetrics, compute_metrics
+from sim.metrics import TrialExit, TrialMetrics, compute_metrics
 from sim.quadrotor import QuadrotorPlant
 from sim.scenario import Scenario, initial_state, ugv_command_at
-from sim.sensors import OdometryMotionSource, Sensors, relative_truth
+from sim.sensors import OdometryMotionSource, RelativeTruth, Sensors, relative_truth
 from sim.ugv import UGVPlant, WheelEncoders
+from uav_agent.pipeline import Perception, UAVPipeline
+from uav_agent.setpoint import SetpointLimits
 
 ControllerFactory = Callable[[Reference], Controller]
 
@@ -56,17 +62,19 @@ class TrialResult:
     ``p_uav_W``, ``v_uav_W`` (K, 3); ``p_ugv_W`` (K, 3); ``ugv_yaw``, ``ugv_v_x``, ``ugv_a_x``,
     ``ugv_omega_z`` (K,); ``encoder_ticks`` (M, 3) [stamp_s, left, right]. ``speed`` is |v| and
     ``accel`` |dv/dt| over the preceding period, UAV in W (m/s, m/s^2).
-    timing: controller_ms_p50/p99/max, plant_ms_mean/p50 (plants + sensors per period), wall_s.
+    timing: controller_ms_p50/p99/max (the pipeline's step), plant_ms_mean/p50 (plants + sensors
+    per period), wall_s. counters: the pipeline's (``PipelineCounters``).
     """
 
     scenario: str
     controller: str
-    exit_status: ExitStatus
+    exit_status: TrialExit
     metrics: TrialMetrics
     status_counts: dict[str, int]
     timing: dict[str, float]
     series: dict[str, np.ndarray] = field(default_factory=dict)
     error: str | None = None
+    counters: dict[str, int] = field(default_factory=dict)
 
 
 def _as_controller(obj: Union[Controller, ControllerFactory], reference: Reference) -> Controller:
@@ -83,6 +91,135 @@ def _finite_command(cmd: Command) -> bool:
     )
 
 
+def build_pipeline(controller: Controller, vehicle: VehicleConfig, sim_cfg: SimConfig,
+                   perception: Perception | str = Perception.TRUTH) -> UAVPipeline:
+    """The UAV pipeline around ``controller`` as the simulator hosts it."""
+    limits = SetpointLimits.from_vehicle(vehicle, sim_cfg.rates.controller_period_s)
+    return UAVPipeline(controller, perception, limits, ugv_history_s=sim_cfg.ugv_motion.history_s)
+
+
+class SimWorld:
+    """The plants of one trial (UGV with its wheel encoders, quadrotor, gimbal servo) and the
+    scenario's UGV command schedule, advanced one controller period at a time."""
+
+    def __init__(self, scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, streams: dict):
+        init = initial_state(scenario, vehicle)
+        self.ugv = UGVPlant(vehicle.ugv, init.ugv_position_m, init.ugv_yaw_rad, v0_m_s=init.ugv_speed_m_s)
+        self.encoders = WheelEncoders(vehicle.ugv, sim_cfg.encoders, streams["encoders"])
+        self.quad = QuadrotorPlant(vehicle.quadrotor, sim_cfg.quadrotor, init.p_B_in_W, init.v_B_in_W, init.q_W_B)
+        self.gimbal = GimbalServo(vehicle.gimbal, sim_cfg.gimbal, init.gimbal_angle_rad)
+        self.schedule = scenario.ugv_schedule()
+        self.params = ModelParams.from_config(vehicle.camera, vehicle.gimbal)
+        self.camera = Camera.from_config(vehicle.camera)
+        self.n_sub = sim_cfg.rates.physics_substeps
+        self.dt_phys = sim_cfg.rates.physics_dt_s
+
+    def finite(self) -> bool:
+        return self.quad.state.is_finite() and math.isfinite(self.gimbal.angle_rad)
+
+    def truth(self) -> RelativeTruth:
+        qs = self.quad.state
+        return relative_truth(qs.p_B_in_W, qs.v_B_in_W, qs.q_W_B, self.ugv.state, self.gimbal.angle_rad,
+                              self.params, self.camera)
+
+    def advance(self, cmd: Command, t_s: float) -> None:
+        """The plants over one controller period from t_s under ``cmd``."""
+        self.ugv.set_command(*ugv_command_at(self.schedule, t_s))
+        self.gimbal.set_rate(cmd.gimbal_rate)
+        omega_cmd = np.asarray(cmd.omega_B, dtype=float)
+        for _ in range(self.n_sub):
+            self.quad.step(cmd.thrust_mps2, omega_cmd, self.dt_phys)
+            self.gimbal.step(self.dt_phys)
+            self.ugv.step(self.dt_phys)
+
+
+class TrialSensors:
+    """What reaches the UAV: UGV-motion messages (truth + noise, or the UGV agent's odometry on
+    the encoders), and with ``truth`` perception the measured relative state (``Sensors``)."""
+
+    def __init__(self, world: SimWorld, vehicle: VehicleConfig, sim_cfg: SimConfig, streams: dict,
+                 perception: Perception):
+        rates = sim_cfg.rates
+        self.motion_every = max(1, int(round(rates.controller_hz / rates.ugv_motion_hz)))
+        self.period = rates.controller_period_s
+        self.perception = perception
+        self.sensors = Sensors(vehicle, sim_cfg, streams["sensors"])
+        self.odometry = (OdometryMotionSource(world.encoders, world.ugv.state, sim_cfg)
+                         if sim_cfg.ugv_motion.source == "odometry" else None)
+        self.ticks: list[tuple[float, int, int]] = []
+
+    def sense(self, k: int, t_s: float, world: SimWorld, truth: RelativeTruth, pipeline: UAVPipeline) -> None:
+        if k % self.motion_every == 0:
+            if self.odometry is None:
+                self.sensors.sample_ugv(world.ugv.state)
+            else:  # the estimate from the encoder reading taken at t
+                self.sensors.send_ugv(self.odometry.latest)
+        for msg in self.sensors.deliver_ugv(t_s):
+            pipeline.on_ugv_motion(msg)
+        if self.perception is Perception.TRUTH:
+            pipeline.on_relative_state(self.sensors.observe(t_s, truth))
+
+    def after_plant(self, k: int, world: SimWorld) -> None:
+        """Read the encoders at the UGV-motion rate (the reading stamped at the period's end)."""
+        if (k + 1) % self.motion_every == 0:
+            r = world.encoders.read(world.ugv.state, self.motion_every * self.period)
+            self.ticks.append((r.stamp_s, r.left_ticks, r.right_ticks))
+            if self.odometry is not None:
+                self.odometry.update(r)
+
+
+_ALWAYS = {"p_rel": 3, "v_rel": 3, "q_rel": 4, "u_I": 0, "v_I": 0, "theta": 0, "speed": 0, "accel": 0,
+           "horizontal_distance": 0}
+_RECORDED = {"x_meas": NX, "cmd_thrust": 0, "cmd_omega": 3, "cmd_gimbal_rate": 0, "omega_B": 3, "p_uav_W": 3,
+             "v_uav_W": 3, "p_ugv_W": 3, "ugv_yaw": 0, "ugv_v_x": 0, "ugv_a_x": 0, "ugv_omega_z": 0}
+
+
+class TrialRecorder:
+    """The trial's series (see ``TrialResult``), preallocated for K samples."""
+
+    def __init__(self, K: int, period_s: float, record: bool):
+        self.record = record
+        self.period_s = period_s
+        cols = {**_ALWAYS, **(_RECORDED if record else {})}
+        self.S = {name: np.full((K, w) if w else K, np.nan) for name, w in cols.items()}
+        self.S["visible"] = np.zeros(K, dtype=bool)
+        if record:
+            self.S["meas_visible"] = np.zeros(K, dtype=bool)
+        self._v_prev: np.ndarray | None = None
+
+    def sample(self, k: int, world: SimWorld, truth: RelativeTruth) -> None:
+        S, qs, us, x = self.S, world.quad.state, world.ugv.state, truth.x
+        S["p_rel"][k], S["v_rel"][k], S["q_rel"][k] = x[IX_P], x[IX_V], x[IX_Q]
+        S["u_I"][k], S["v_I"][k], S["visible"][k], S["theta"][k] = x[IX_UI], x[IX_VI], truth.visible, x[IX_THETA]
+        S["speed"][k] = float(np.linalg.norm(qs.v_B_in_W))
+        S["accel"][k] = float(np.linalg.norm(qs.v_B_in_W - self._v_prev) / self.period_s) if k else 0.0
+        S["horizontal_distance"][k] = truth.horizontal_distance_m
+        self._v_prev = qs.v_B_in_W
+        if self.record:
+            S["omega_B"][k], S["p_uav_W"][k], S["v_uav_W"][k] = qs.omega_B, qs.p_B_in_W, qs.v_B_in_W
+            S["p_ugv_W"][k], S["ugv_yaw"][k] = us.p_N_in_W, us.yaw_rad
+            S["ugv_v_x"][k], S["ugv_a_x"][k], S["ugv_omega_z"][k] = us.v_x, us.a_x, us.omega_z
+
+    def command(self, k: int, obs: Observation | None, cmd: Command) -> None:
+        if not self.record:
+            return
+        S = self.S
+        if obs is not None:
+            S["x_meas"][k], S["meas_visible"][k] = obs.x_rel, obs.target_visible
+        S["cmd_thrust"][k], S["cmd_omega"][k], S["cmd_gimbal_rate"][k] = cmd.thrust_mps2, cmd.omega_B, cmd.gimbal_rate
+
+    def series(self, n: int) -> dict[str, np.ndarray]:
+        return {name: arr[:n] for name, arr in self.S.items()}
+
+
+def _end_of_trial(world: SimWorld, truth: RelativeTruth, limits) -> TrialExit | None:
+    if truth.horizontal_distance_m > limits.out_of_range_m:
+        return TrialExit.OUT_OF_RANGE
+    if world.quad.state.p_B_in_W[2] < limits.min_height_m:
+        return TrialExit.CRASHED
+    return None
+
+
 def run_trial(
     scenario: Scenario,
     controller_factory_or_controller: Union[Controller, ControllerFactory],
@@ -90,6 +227,7 @@ def run_trial(
     sim_cfg: SimConfig,
     record: bool = True,
     progress: Callable[[float], None] | None = None,
+    perception: Perception | str = Perception.TRUTH,
 ) -> TrialResult:
     """Run one trial; see the module docstring. ``record=False`` keeps only the series the metrics
     use (see TrialResult) and skips the rest of the recording. ``progress(t_s)``, if given, is
@@ -97,157 +235,71 @@ def run_trial(
     wall0 = time.perf_counter()
     reference = scenario.build_reference()
     ctrl = _as_controller(controller_factory_or_controller, reference)
+    perception = Perception(perception)
+    pipeline = build_pipeline(ctrl, vehicle, sim_cfg, perception)
     streams = scenario.streams()
-    params = ModelParams.from_config(vehicle.camera, vehicle.gimbal)
-    camera = Camera.from_config(vehicle.camera)
-    rates = sim_cfg.rates
-    period = rates.controller_period_s
-    n_sub = rates.physics_substeps
-    dt_phys = rates.physics_dt_s
-    motion_every = max(1, int(round(rates.controller_hz / rates.ugv_motion_hz)))
-    limits = sim_cfg.limits
-
-    init = initial_state(scenario, vehicle)
-    ugv = UGVPlant(vehicle.ugv, init.ugv_position_m, init.ugv_yaw_rad, v0_m_s=init.ugv_speed_m_s)
-    encoders = WheelEncoders(vehicle.ugv, sim_cfg.encoders, streams["encoders"])
-    quad = QuadrotorPlant(vehicle.quadrotor, sim_cfg.quadrotor, init.p_B_in_W, init.v_B_in_W, init.q_W_B)
-    gimbal = GimbalServo(vehicle.gimbal, sim_cfg.gimbal, init.gimbal_angle_rad)
-    sensors = Sensors(vehicle, sim_cfg, streams["sensors"])
-    odometry = OdometryMotionSource(encoders, ugv.state, sim_cfg) if sim_cfg.ugv_motion.source == "odometry" else None
-    schedule = scenario.ugv_schedule()
-
+    world = SimWorld(scenario, vehicle, sim_cfg, streams)
+    sensors = TrialSensors(world, vehicle, sim_cfg, streams, perception)
+    period = sim_cfg.rates.controller_period_s
     n_steps = int(round(scenario.duration_s / period))
     K = n_steps + 1
     t_arr = np.arange(K) * period
     p_ref_all, v_ref_all = reference.sample(t_arr)
-    S = {
-        "p_rel": np.full((K, 3), np.nan),
-        "v_rel": np.full((K, 3), np.nan),
-        "q_rel": np.full((K, 4), np.nan),
-        "u_I": np.full(K, np.nan),
-        "v_I": np.full(K, np.nan),
-        "visible": np.zeros(K, dtype=bool),
-        "theta": np.full(K, np.nan),
-        "speed": np.full(K, np.nan),
-        "accel": np.full(K, np.nan),
-        "horizontal_distance": np.full(K, np.nan),
-    }
-    if record:
-        S.update(
-            {
-                "x_meas": np.full((K, NX), np.nan),
-                "meas_visible": np.zeros(K, dtype=bool),
-                "cmd_thrust": np.full(K, np.nan),
-                "cmd_omega": np.full((K, 3), np.nan),
-                "cmd_gimbal_rate": np.full(K, np.nan),
-                "omega_B": np.full((K, 3), np.nan),
-                "p_uav_W": np.full((K, 3), np.nan),
-                "v_uav_W": np.full((K, 3), np.nan),
-                "p_ugv_W": np.full((K, 3), np.nan),
-                "ugv_yaw": np.full(K, np.nan),
-                "ugv_v_x": np.full(K, np.nan),
-                "ugv_a_x": np.full(K, np.nan),
-                "ugv_omega_z": np.full(K, np.nan),
-            }
-        )
-    ticks: list[tuple[float, int, int]] = []
+    rec = TrialRecorder(K, period, record)
     status_counts: Counter[str] = Counter()
     ctrl_ms: list[float] = []
     plant_ms: list[float] = []
     error: str | None = None
-    exit_status = ExitStatus.COMPLETED
+    exit_status = TrialExit.COMPLETED
 
-    ctrl.reset(0.0)
-    v_prev = quad.state.v_B_in_W
+    pipeline.reset(0.0)
     k = 0
     for k in range(K):
         t = t_arr[k]
         if progress is not None:
             progress(float(t))
-        qs = quad.state
-        us = ugv.state
-        if not (qs.is_finite() and math.isfinite(gimbal.angle_rad)):
-            exit_status = ExitStatus.NONFINITE
+        if not world.finite():
+            exit_status = TrialExit.NONFINITE
             break
-        tr = relative_truth(qs.p_B_in_W, qs.v_B_in_W, qs.q_W_B, us, gimbal.angle_rad, params, camera)
-        x = tr.x
-        S["p_rel"][k], S["v_rel"][k], S["q_rel"][k] = x[IX_P], x[IX_V], x[IX_Q]
-        S["u_I"][k], S["v_I"][k], S["visible"][k], S["theta"][k] = x[IX_UI], x[IX_VI], tr.visible, x[IX_THETA]
-        S["speed"][k] = float(np.linalg.norm(qs.v_B_in_W))
-        S["accel"][k] = float(np.linalg.norm(qs.v_B_in_W - v_prev) / period) if k else 0.0
-        S["horizontal_distance"][k] = tr.horizontal_distance_m
-        v_prev = qs.v_B_in_W
-        if record:
-            S["omega_B"][k], S["p_uav_W"][k], S["v_uav_W"][k] = qs.omega_B, qs.p_B_in_W, qs.v_B_in_W
-            S["p_ugv_W"][k], S["ugv_yaw"][k] = us.p_N_in_W, us.yaw_rad
-            S["ugv_v_x"][k], S["ugv_a_x"][k], S["ugv_omega_z"][k] = us.v_x, us.a_x, us.omega_z
-        if tr.horizontal_distance_m > limits.out_of_range_m:
-            exit_status = ExitStatus.OUT_OF_RANGE
-            break
-        if qs.p_B_in_W[2] < limits.min_height_m:
-            exit_status = ExitStatus.CRASHED
+        truth = world.truth()
+        rec.sample(k, world, truth)
+        end = _end_of_trial(world, truth, sim_cfg.limits)
+        if end is not None:
+            exit_status = end
             break
         if k == n_steps:
             break
 
         p0 = time.perf_counter()
-        if k % motion_every == 0:
-            if odometry is None:
-                sensors.sample_ugv(us)
-            else:  # the estimate from the encoder reading taken at t
-                sensors.send_ugv(odometry.latest)
-        obs = sensors.observe(t, tr)
+        sensors.sense(k, t, world, truth, pipeline)
         p1 = time.perf_counter()
         try:
-            cmd = ctrl.step(obs)
+            cmd = pipeline.step(t)
         except Exception as exc:  # noqa: BLE001 - any controller failure ends this trial only
             error = f"{type(exc).__name__}: {exc}"
-            exit_status = ExitStatus.CONTROLLER_ERROR
+            exit_status = TrialExit.CONTROLLER_ERROR
             break
         p2 = time.perf_counter()
         ctrl_ms.append((p2 - p1) * 1e3)
-        status_counts[cmd.status if _finite_command(cmd) else f"{cmd.status}+nonfinite"] += 1
-        if record:
-            S["x_meas"][k], S["meas_visible"][k] = obs.x_rel, obs.target_visible
-            S["cmd_thrust"][k], S["cmd_omega"][k], S["cmd_gimbal_rate"][k] = (
-                cmd.thrust_mps2,
-                cmd.omega_B,
-                cmd.gimbal_rate,
-            )
-
-        ugv.set_command(*ugv_command_at(schedule, t))
-        gimbal.set_rate(cmd.gimbal_rate)
-        omega_cmd = np.asarray(cmd.omega_B, dtype=float)
-        for _ in range(n_sub):
-            quad.step(cmd.thrust_mps2, omega_cmd, dt_phys)
-            gimbal.step(dt_phys)
-            ugv.step(dt_phys)
-        if (k + 1) % motion_every == 0:
-            r = encoders.read(ugv.state, motion_every * period)
-            ticks.append((r.stamp_s, r.left_ticks, r.right_ticks))
-            if odometry is not None:
-                odometry.update(r)
+        raw = pipeline.last_raw_command or cmd
+        status_counts[raw.status if _finite_command(raw) else f"{raw.status}+nonfinite"] += 1
+        rec.command(k, pipeline.last_observation, cmd)
+        world.advance(cmd, t)
+        sensors.after_plant(k, world)
         plant_ms.append(((time.perf_counter() - p2) + (p1 - p0)) * 1e3)
 
     # a NONFINITE break leaves sample k unfilled
-    n = k if exit_status is ExitStatus.NONFINITE else k + 1
+    n = k if exit_status is TrialExit.NONFINITE else k + 1
+    S = rec.S
     metrics = compute_metrics(
-        t_arr[:n],
-        S["p_rel"][:n],
-        p_ref_all[:n],
-        S["u_I"][:n],
-        S["v_I"][:n],
-        S["visible"][:n],
-        exit_status,
-        speed_m_s=S["speed"][:n],
-        accel_m_s2=S["accel"][:n],
-        horizontal_distance_m=S["horizontal_distance"][:n],
+        t_arr[:n], S["p_rel"][:n], p_ref_all[:n], S["u_I"][:n], S["v_I"][:n], S["visible"][:n], exit_status,
+        speed_m_s=S["speed"][:n], accel_m_s2=S["accel"][:n], horizontal_distance_m=S["horizontal_distance"][:n],
     )
-    series = {name: arr[:n] for name, arr in S.items()}
+    series = rec.series(n)
     series["t"] = t_arr[:n]
     series["p_ref"], series["v_ref"] = p_ref_all[:n], v_ref_all[:n]
     if record:
-        series["encoder_ticks"] = np.array(ticks, dtype=float).reshape(-1, 3)
+        series["encoder_ticks"] = np.array(sensors.ticks, dtype=float).reshape(-1, 3)
 
     def _pct(a: list[float], q: float) -> float:
         return float(np.percentile(a, q)) if a else math.nan
@@ -269,4 +321,5 @@ def run_trial(
         timing=timing,
         series=series,
         error=error,
+        counters=pipeline.counters.as_dict(),
     )

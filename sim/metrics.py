@@ -23,7 +23,7 @@ from enum import Enum
 import numpy as np
 
 
-class ExitStatus(str, Enum):
+class TrialExit(str, Enum):
     """Why run_trial stopped."""
 
     COMPLETED = "completed"  # reached the scenario's duration
@@ -43,7 +43,7 @@ class Outcome(str, Enum):
 @dataclass(frozen=True)
 class TrialMetrics:
     outcome: Outcome
-    exit_status: ExitStatus
+    exit_status: TrialExit
     duration_s: float
     n_samples: int
     rmse_m: float
@@ -78,11 +78,11 @@ def image_distances(u_I: np.ndarray, v_I: np.ndarray, visible: np.ndarray) -> np
     return np.hypot(np.asarray(u_I, dtype=float)[vis], np.asarray(v_I, dtype=float)[vis])
 
 
-def outcome_of(exit_status: ExitStatus, visible: np.ndarray) -> Outcome:
+def outcome_of(exit_status: TrialExit, visible: np.ndarray) -> Outcome:
     """The outcome rules of the module docstring."""
-    if exit_status is ExitStatus.OUT_OF_RANGE:
+    if exit_status is TrialExit.OUT_OF_RANGE:
         return Outcome.OUT_OF_RANGE
-    if exit_status is not ExitStatus.COMPLETED:
+    if exit_status is not TrialExit.COMPLETED:
         return Outcome.FAILED
     if not np.all(np.asarray(visible, dtype=bool)):
         return Outcome.OUT_OF_FOV
@@ -96,7 +96,7 @@ def compute_metrics(
     u_I: np.ndarray,
     v_I: np.ndarray,
     visible: np.ndarray,
-    exit_status: ExitStatus,
+    exit_status: TrialExit,
     speed_m_s: np.ndarray | None = None,
     accel_m_s2: np.ndarray | None = None,
     horizontal_distance_m: np.ndarray | None = None,

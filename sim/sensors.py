@@ -15,7 +15,8 @@ periods) per channel (pose p, v, q; image u_I, v_I and the visibility flag; gimb
 visibility test of ``common.camera.Camera`` (depth >= z_min and inside the image), the image
 coordinates holding the last seen values while the target is not visible, and the UGV-motion
 messages (v_x, a_x, omega_z) sampled with noise at 50 Hz (or the UGV agent's odometry estimates,
-``send_ugv`` / ``OdometryMotionSource``), delivered after a latency and kept as a short history.
+``send_ugv`` / ``OdometryMotionSource``), delivered after a latency (``deliver_ugv``; the UAV
+pipeline keeps the history its predictor reads).
 Noise is drawn in a fixed order every call, so two runs with the same seed see the same noise
 whatever the controller does.
 """
@@ -30,11 +31,12 @@ import numpy as np
 
 from common.camera import Camera, project_point
 from common.config import VehicleConfig
-from common.interfaces import Observation, UGVMotion
+from common.interfaces import UGVMotion
 from common.model import IX_P, IX_Q, IX_THETA, IX_UI, IX_V, IX_VI, NX, ModelParams, target_in_camera_np
 from common.rotations import quat_conj, quat_from_axis_angle, quat_from_yaw, quat_mul, rot_z
 from sim.config import SimConfig
 from sim.ugv import EncoderReading, UGVState, WheelEncoders
+from uav_agent.pipeline import RelativeStateMeasurement
 
 
 @dataclass(frozen=True)
@@ -107,8 +109,9 @@ class _DelayLine:
 
 
 class Sensors:
-    """The measurement model. Call ``sample_ugv(state)`` at the UGV-motion rate and
-    ``observe(t_s, truth)`` once per controller period (in that order within a period)."""
+    """The measurement model. Call ``sample_ugv(state)`` (or ``send_ugv``) at the UGV-motion rate,
+    ``deliver_ugv(t_s)`` and ``observe(t_s, truth)`` once per controller period (in that order
+    within a period)."""
 
     def __init__(self, vehicle: VehicleConfig, cfg: SimConfig, rng: np.random.Generator):
         self.cfg = cfg
@@ -122,7 +125,8 @@ class Sensors:
         self._seen = False
         um = cfg.ugv_motion
         self._ugv_pending: deque[tuple[float, UGVMotion]] = deque()
-        self._ugv_history: deque[UGVMotion] = deque()
+        self._ugv_first: list[UGVMotion] = []  # the first message: delivered at once
+        self._ugv_sent = False
         self._ugv_latency_s = _delay_steps(um.latency_s, period) * period
         self._eps = 1e-9
 
@@ -144,21 +148,21 @@ class Sensors:
     def send_ugv(self, msg: UGVMotion) -> UGVMotion:
         """Send a UGV-motion message stamped msg.stamp_s (e.g. the UGV agent's odometry estimate);
         delivered after the latency, the first one at once."""
-        if not self._ugv_history and not self._ugv_pending:
-            self._ugv_history.append(msg)
+        if not self._ugv_sent:
+            self._ugv_first.append(msg)
+            self._ugv_sent = True
         else:
             self._ugv_pending.append((msg.stamp_s + self._ugv_latency_s, msg))
         return msg
 
-    def ugv_history(self, t_s: float) -> tuple[UGVMotion, ...]:
-        """Messages delivered by t_s within the last ``history_s``, oldest first (the latest is
-        always kept)."""
+    def deliver_ugv(self, t_s: float) -> list[UGVMotion]:
+        """The messages that arrive by t_s (latency elapsed), oldest first; each is returned once.
+        The UAV pipeline keeps the history the predictor reads."""
+        out = list(self._ugv_first)
+        self._ugv_first.clear()
         while self._ugv_pending and self._ugv_pending[0][0] <= t_s + self._eps:
-            self._ugv_history.append(self._ugv_pending.popleft()[1])
-        horizon = t_s - self.cfg.ugv_motion.history_s
-        while len(self._ugv_history) > 1 and self._ugv_history[0].stamp_s < horizon - self._eps:
-            self._ugv_history.popleft()
-        return tuple(self._ugv_history)
+            out.append(self._ugv_pending.popleft()[1])
+        return out
 
     # ------------------------------------------------------------------ relative state
 
@@ -178,8 +182,9 @@ class Sensors:
         theta = x[IX_THETA] + m.gimbal_sigma_rad * n[11]
         return np.concatenate([p, v, q]), uv, float(theta), truth.visible
 
-    def observe(self, t_s: float, truth: RelativeTruth) -> Observation:
-        """The Observation at t_s from the truth at t_s: each channel delayed by its latency."""
+    def observe(self, t_s: float, truth: RelativeTruth) -> RelativeStateMeasurement:
+        """The measured relative state at t_s from the truth at t_s: each channel delayed by its
+        latency (``truth`` perception's input to the UAV pipeline)."""
         pose_now, uv_now, theta_now, vis_now = self.measure(truth)
         pose = self._pose.push(pose_now)
         uv, visible = self._image.push((uv_now, vis_now))
@@ -193,7 +198,7 @@ class Sensors:
         x[:10] = pose
         x[IX_UI], x[IX_VI] = self._last_uv
         x[IX_THETA] = theta
-        return Observation(t_s=t_s, x_rel=x, target_visible=bool(visible), ugv_history=self.ugv_history(t_s))
+        return RelativeStateMeasurement(stamp_s=t_s, x=x, target_visible=bool(visible))
 
 
 class OdometryMotionSource:

@@ -4,7 +4,7 @@ import pytest
 from common.config import parse_config
 from common.interfaces import Command
 from sim.closed_loop import run_trial
-from sim.metrics import ExitStatus, Outcome
+from sim.metrics import TrialExit, Outcome
 from sim.scenario import Scenario
 
 
@@ -45,7 +45,7 @@ def test_hover_controller_stays_near_its_start(vehicle, sim_cfg):
     ctrl = HoverController()
     seen = []
     r = run_trial(scenario(), lambda ref: (seen.append(ref), ctrl)[1], vehicle, sim_cfg)
-    assert r.exit_status is ExitStatus.COMPLETED and r.metrics.outcome is Outcome.SUCCESS
+    assert r.exit_status is TrialExit.COMPLETED and r.metrics.outcome is Outcome.SUCCESS
     assert ctrl.reset_at == 0.0 and ctrl.calls == 200 and r.status_counts == {"ok": 200}
     assert len(seen) == 1 and np.allclose(seen[0].sample(0.0)[0], [[1.0, 0.0, 2.0]])
     s = r.series
@@ -68,7 +68,7 @@ def test_same_seed_same_trial(vehicle, sim_cfg):
 
 def test_ugv_driving_away_ends_out_of_range(vehicle, sim_cfg):
     r = run_trial(scenario(10.0, speed=5.0), HoverController(), vehicle, sim_cfg, record=False)
-    assert r.exit_status is ExitStatus.OUT_OF_RANGE and r.metrics.outcome is Outcome.OUT_OF_RANGE
+    assert r.exit_status is TrialExit.OUT_OF_RANGE and r.metrics.outcome is Outcome.OUT_OF_RANGE
     assert r.metrics.duration_s < 5.0
     assert "x_meas" not in r.series and r.series["u_I"].shape == r.series["t"].shape
     assert r.metrics.max_horizontal_distance_m > sim_cfg.limits.out_of_range_m
@@ -76,7 +76,7 @@ def test_ugv_driving_away_ends_out_of_range(vehicle, sim_cfg):
 
 def test_falling_ends_crashed(vehicle, sim_cfg):
     r = run_trial(scenario(3.0), HoverController(thrust_mps2=0.0), vehicle, sim_cfg)
-    assert r.exit_status is ExitStatus.CRASHED and r.metrics.outcome is Outcome.FAILED
+    assert r.exit_status is TrialExit.CRASHED and r.metrics.outcome is Outcome.FAILED
 
 
 class Raising(HoverController):
@@ -93,10 +93,10 @@ class NaNs(HoverController):
 
 def test_controller_failures_are_contained(vehicle, sim_cfg):
     r = run_trial(scenario(), Raising(), vehicle, sim_cfg)
-    assert r.exit_status is ExitStatus.CONTROLLER_ERROR and "boom" in r.error
+    assert r.exit_status is TrialExit.CONTROLLER_ERROR and "boom" in r.error
     assert r.metrics.duration_s == pytest.approx(0.51)
     r = run_trial(scenario(0.5), NaNs(), vehicle, sim_cfg)
-    assert r.exit_status is ExitStatus.COMPLETED  # the plants hold hover on a non-finite command
+    assert r.exit_status is TrialExit.COMPLETED  # the plants hold hover on a non-finite command
     assert r.status_counts == {"bad+nonfinite": 50}
 
 
@@ -127,7 +127,7 @@ def test_odometry_source_feeds_the_ugv_agents_estimate(vehicle, sim_cfg):
     }, Scenario)
     rec = MotionRecorder()
     r = run_trial(sc, rec, vehicle, cfg)
-    assert r.exit_status is ExitStatus.COMPLETED
+    assert r.exit_status is TrialExit.COMPLETED
     t_obs = np.array([t for t, _ in rec.seen])
     msgs = [m for _, m in rec.seen]
     stamps = np.array([m.stamp_s for m in msgs])

@@ -88,15 +88,15 @@ def test_latency_noise_and_hold_last_seen(vehicle, sim_cfg):
     xs = [0.0, 0.1, 0.2, 0.3, 0.4]
     obs = [s.observe(0.01 * k, _truth(vehicle, [x, 0, 2.0])) for k, x in enumerate(xs)]
     # pose delayed by 2 periods, image by 3 (the first samples repeat until the line fills)
-    assert [o.x_rel[0] for o in obs] == pytest.approx([0.0, 0.0, 0.0, 0.1, 0.2])
+    assert [o.x[0] for o in obs] == pytest.approx([0.0, 0.0, 0.0, 0.1, 0.2])
     u_truth = [_truth(vehicle, [x, 0, 2.0]).x[IX_VI] for x in xs]
-    assert [o.x_rel[IX_VI] for o in obs] == pytest.approx([u_truth[0]] * 4 + [u_truth[1]])
+    assert [o.x[IX_VI] for o in obs] == pytest.approx([u_truth[0]] * 4 + [u_truth[1]])
     # the target leaves the image: image coords hold the last seen values, flag drops after the latency
     out = obs + [s.observe(0.05 + 0.01 * k, _truth(vehicle, [30.0, 0, 0.5])) for k in range(6)]
     flags = [o.target_visible for o in out]
     assert flags == [True] * 8 + [False] * 3  # 5 visible + 3 still in the delay line
-    assert all(o.x_rel[IX_VI] == pytest.approx(out[7].x_rel[IX_VI]) for o in out[8:])
-    assert out[-1].x_rel[0] == pytest.approx(30.0)
+    assert all(o.x[IX_VI] == pytest.approx(out[7].x[IX_VI]) for o in out[8:])
+    assert out[-1].x[0] == pytest.approx(30.0)
 
 
 def test_noise_levels(vehicle, sim_cfg):
@@ -112,18 +112,20 @@ def test_noise_levels(vehicle, sim_cfg):
     assert np.sqrt(np.mean(np.sum((samples[:, 0:3] - tr.x[:3]) ** 2, axis=1))) == pytest.approx(0.034, abs=0.004)
 
 
-def test_ugv_motion_messages_history_and_latency(vehicle, sim_cfg):
+def test_ugv_motion_messages_are_delivered_once_after_their_latency(vehicle, sim_cfg):
     cfg = sim_cfg.noiseless()
-    cfg = cfg.model_copy(update={"ugv_motion": cfg.ugv_motion.model_copy(update={"latency_s": 0.02, "history_s": 1.0})})
+    cfg = cfg.model_copy(update={"ugv_motion": cfg.ugv_motion.model_copy(update={"latency_s": 0.02})})
     s = Sensors(vehicle, cfg, np.random.default_rng(0))
+    delivered = []  # (arrival time, message)
     for k in range(200):  # 2 s at 100 Hz, messages at 50 Hz
         t = 0.01 * k
         if k % 2 == 0:
             s.sample_ugv(ugv_state(v=t, a=1.0, w=0.1, t=t))
-        hist = s.ugv_history(t)
-    assert hist[-1].stamp_s == pytest.approx(1.98 - 0.02)
-    assert hist[-1].v_x == pytest.approx(1.96)
-    stamps = np.array([m.stamp_s for m in hist])
-    assert np.allclose(np.diff(stamps), 0.02)
-    assert stamps[0] >= 1.99 - 1.0 - 1e-9
-    assert all(m.a_x == 1.0 and m.omega_z == 0.1 for m in hist)
+        delivered += [(t, m) for m in s.deliver_ugv(t)]
+    arrivals = np.array([t for t, _ in delivered])
+    stamps = np.array([m.stamp_s for _, m in delivered])
+    assert arrivals[0] == 0.0 and stamps[0] == 0.0  # the first message is there at once
+    assert np.allclose(arrivals[1:] - stamps[1:], 0.02)  # the others after the latency
+    assert np.allclose(np.diff(stamps), 0.02) and len(set(stamps)) == len(stamps)  # each once, in order
+    assert stamps[-1] == pytest.approx(1.98 - 0.02) and delivered[-1][1].v_x == pytest.approx(1.96)
+    assert all(m.a_x == 1.0 and m.omega_z == 0.1 for _, m in delivered)

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.metrics import ExitStatus, Outcome, compute_metrics, outcome_of, tracking_rmse
+from sim.metrics import TrialExit, Outcome, compute_metrics, outcome_of, tracking_rmse
 
 
 def test_known_rmse_and_image_statistics():
@@ -20,7 +20,7 @@ def test_known_rmse_and_image_statistics():
     vis = np.ones(K, dtype=bool)
     vis[:10] = False
     u[10:20], v[10:20] = 6.0, 8.0
-    m = compute_metrics(t, p_rel, p_ref, u, v, vis, ExitStatus.COMPLETED, speed_m_s=np.linspace(0, 2, K))
+    m = compute_metrics(t, p_rel, p_ref, u, v, vis, TrialExit.COMPLETED, speed_m_s=np.linspace(0, 2, K))
     assert m.visibility_rate == pytest.approx(0.9)
     d = np.r_[np.full(10, 10.0), np.full(80, 5.0)]
     assert m.mean_image_distance_px == pytest.approx(d.mean())
@@ -33,19 +33,19 @@ def test_known_rmse_and_image_statistics():
 
 def test_outcome_rules():
     vis = np.ones(10, dtype=bool)
-    assert outcome_of(ExitStatus.COMPLETED, vis) is Outcome.SUCCESS
+    assert outcome_of(TrialExit.COMPLETED, vis) is Outcome.SUCCESS
     vis_lost = vis.copy()
     vis_lost[3] = False
-    assert outcome_of(ExitStatus.COMPLETED, vis_lost) is Outcome.OUT_OF_FOV
+    assert outcome_of(TrialExit.COMPLETED, vis_lost) is Outcome.OUT_OF_FOV
     # out of range wins over a lost target
-    assert outcome_of(ExitStatus.OUT_OF_RANGE, vis_lost) is Outcome.OUT_OF_RANGE
-    assert outcome_of(ExitStatus.OUT_OF_RANGE, vis) is Outcome.OUT_OF_RANGE
-    for st in (ExitStatus.NONFINITE, ExitStatus.CRASHED, ExitStatus.CONTROLLER_ERROR):
+    assert outcome_of(TrialExit.OUT_OF_RANGE, vis_lost) is Outcome.OUT_OF_RANGE
+    assert outcome_of(TrialExit.OUT_OF_RANGE, vis) is Outcome.OUT_OF_RANGE
+    for st in (TrialExit.NONFINITE, TrialExit.CRASHED, TrialExit.CONTROLLER_ERROR):
         assert outcome_of(st, vis) is Outcome.FAILED
 
 
 def test_no_visible_frames_and_shapes():
-    m = compute_metrics(np.arange(3.0), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros(3, bool), ExitStatus.COMPLETED)
+    m = compute_metrics(np.arange(3.0), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros(3, bool), TrialExit.COMPLETED)
     assert math.isnan(m.median_image_distance_px) and m.visibility_rate == 0.0 and m.rmse_m == 0.0
     with pytest.raises(ValueError):
         tracking_rmse(np.zeros((3, 3)), np.zeros((4, 3)))
