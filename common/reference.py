@@ -1,14 +1,21 @@
 """Reference relative trajectories p_ref(t), v_ref(t) of B in N (m, m/s).
 
-Used by the controllers (horizon references) and by the metrics (tracking error).
+Used by the controllers (horizon references) and by the metrics (tracking error). The config
+specs (``CircleSpec``, ``Figure8Spec``: a scenario's or the UAV agent's ``reference:`` section)
+build them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Annotated, Literal, Protocol, Union
 
 import numpy as np
+from pydantic import Field, model_validator
+
+from common.config import StrictModel
+
+FIGURE8_SCALES_M = {"small": 1.0, "medium": 2.0, "large": 3.0}
 
 
 class Reference(Protocol):
@@ -70,3 +77,47 @@ class Figure8Reference:
             z = z + self.dz_frac * A * np.sin(2 * w * t)
             dz = self.dz_frac * A * 2 * w * np.cos(2 * w * t)
         return np.stack([x, y, z], axis=1), np.stack([dx, dy, dz], axis=1)
+
+
+# ------------------------------------------------------------------ config specs
+
+
+class CircleSpec(StrictModel):
+    """Counter-clockwise circle of B around N's z axis."""
+
+    kind: Literal["circle"]
+    radius_m: float = Field(1.0, gt=0.0)
+    rate_rad_s: float = 0.5
+    height_m: float = Field(2.0, gt=0.0)
+    phase_rad: float = 0.0
+
+    def build(self) -> CircleReference:
+        return CircleReference(self.radius_m, self.rate_rad_s, self.height_m, self.phase_rad)
+
+
+class Figure8Spec(StrictModel):
+    """Standard or eccentric figure-8 (``common.reference.Figure8Reference``). Give either
+    ``scale`` (small/medium/large = A 1/2/3 m, the paper's) or ``amplitude_m``."""
+
+    kind: Literal["figure8"]
+    shape: Literal["standard", "eccentric"] = "standard"
+    scale: Literal["small", "medium", "large"] | None = None
+    amplitude_m: float | None = Field(None, gt=0.0)
+    rate_rad_s: float = 0.5
+    height_m: float = Field(2.0, gt=0.0)
+
+    @model_validator(mode="after")
+    def _one_size(self) -> "Figure8Spec":
+        if (self.scale is None) == (self.amplitude_m is None):
+            raise ValueError("give exactly one of scale or amplitude_m")
+        return self
+
+    @property
+    def amplitude(self) -> float:
+        return FIGURE8_SCALES_M[self.scale] if self.scale is not None else float(self.amplitude_m)
+
+    def build(self) -> Figure8Reference:
+        return Figure8Reference(self.amplitude, self.rate_rad_s, self.height_m, eccentric=self.shape == "eccentric")
+
+
+ReferenceSpec = Annotated[Union[CircleSpec, Figure8Spec], Field(discriminator="kind")]

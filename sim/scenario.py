@@ -21,10 +21,9 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from common.config import StrictModel, VehicleConfig, load_config
-from common.reference import CircleReference, Figure8Reference
+from common.reference import FIGURE8_SCALES_M, CircleReference, CircleSpec, Figure8Reference, Figure8Spec, ReferenceSpec  # noqa: F401 - schema parts
 from common.rotations import quat_from_yaw, rot_z
 
-FIGURE8_SCALES_M = {"small": 1.0, "medium": 2.0, "large": 3.0}
 
 
 class ScriptedCommand(StrictModel):
@@ -67,47 +66,6 @@ class RandomMotion(StrictModel):
 
 
 UGVMotionSpec = Annotated[Union[RandomMotion, ScriptedMotion], Field(discriminator="kind")]
-
-
-class CircleSpec(StrictModel):
-    """Counter-clockwise circle of B around N's z axis."""
-
-    kind: Literal["circle"]
-    radius_m: float = Field(1.0, gt=0.0)
-    rate_rad_s: float = 0.5
-    height_m: float = Field(2.0, gt=0.0)
-    phase_rad: float = 0.0
-
-    def build(self) -> CircleReference:
-        return CircleReference(self.radius_m, self.rate_rad_s, self.height_m, self.phase_rad)
-
-
-class Figure8Spec(StrictModel):
-    """Standard or eccentric figure-8 (``common.reference.Figure8Reference``). Give either
-    ``scale`` (small/medium/large = A 1/2/3 m, the paper's) or ``amplitude_m``."""
-
-    kind: Literal["figure8"]
-    shape: Literal["standard", "eccentric"] = "standard"
-    scale: Literal["small", "medium", "large"] | None = None
-    amplitude_m: float | None = Field(None, gt=0.0)
-    rate_rad_s: float = 0.5
-    height_m: float = Field(2.0, gt=0.0)
-
-    @model_validator(mode="after")
-    def _one_size(self) -> "Figure8Spec":
-        if (self.scale is None) == (self.amplitude_m is None):
-            raise ValueError("give exactly one of scale or amplitude_m")
-        return self
-
-    @property
-    def amplitude(self) -> float:
-        return FIGURE8_SCALES_M[self.scale] if self.scale is not None else float(self.amplitude_m)
-
-    def build(self) -> Figure8Reference:
-        return Figure8Reference(self.amplitude, self.rate_rad_s, self.height_m, eccentric=self.shape == "eccentric")
-
-
-ReferenceSpec = Annotated[Union[CircleSpec, Figure8Spec], Field(discriminator="kind")]
 
 
 class PerturbationSpec(StrictModel):
