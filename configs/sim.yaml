@@ -45,6 +45,10 @@ ugv_motion:                     # UGV motion messages at rates.ugv_motion_hz
 encoders:
   tick_jitter_sigma: 0.5        # ticks per read, non-accumulating
   slip_sigma: 0.002             # relative, per wheel-angle increment
+autopilot:                      # tags perception: the autopilot's attitude and gyro over MAVLink
+  attitude_sigma_deg: 0.3       # per axis on q_W_B (EKF2 roll/pitch: a few tenths of a degree)
+  rate_sigma_rad_s: 0.005       # per axis, body rates
+  latency_s: 0.01               # MAVLink + autopilot delay, rounded to controller periods
 limits:
   out_of_range_m: 5.0           # horizontal UAV-UGV distance that ends a trial (paper)
   min_height_m: 0.0             # UAV below the ground: crashed

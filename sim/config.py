@@ -141,6 +141,21 @@ class EncoderNoiseConfig(StrictModel):
     slip_sigma: float = Field(0.002, ge=0.0, description="relative error of each wheel-angle increment")
 
 
+class AutopilotSensorConfig(StrictModel):
+    """What the autopilot reports with ``tags`` perception (its attitude estimate and gyro), as
+    the UAV agent reads it over MAVLink: white noise on roll/pitch/yaw of q_W_B and on the body
+    rates, a pure delay, at the controller rate. PX4's EKF2 attitude is good to a few tenths of a
+    degree in roll and pitch; its yaw in W says nothing about N (the estimator ignores it)."""
+
+    attitude_sigma_deg: float = Field(0.3, ge=0.0, le=10.0, description="per axis, small rotation on q_W_B")
+    rate_sigma_rad_s: float = Field(0.005, ge=0.0, le=1.0, description="per axis, body rates")
+    latency_s: float = Field(0.01, ge=0.0, le=0.5, description="delay, rounded to controller periods")
+
+    @property
+    def attitude_sigma_rad(self) -> float:
+        return math.radians(self.attitude_sigma_deg)
+
+
 class TrialLimitsConfig(StrictModel):
     """When a trial ends early."""
 
@@ -157,6 +172,8 @@ class SimConfig(StrictModel):
     measurement: MeasurementNoiseConfig = MeasurementNoiseConfig()
     ugv_motion: UGVMotionNoiseConfig = UGVMotionNoiseConfig()
     encoders: EncoderNoiseConfig = EncoderNoiseConfig()
+    autopilot: AutopilotSensorConfig = AutopilotSensorConfig()
+
     limits: TrialLimitsConfig = TrialLimitsConfig()
 
     def noiseless(self) -> "SimConfig":
@@ -170,6 +187,7 @@ class SimConfig(StrictModel):
                             "source": "truth"}
                 ),
                 "encoders": zero(self.encoders),
+                "autopilot": zero(self.autopilot),
             }
         )
 

@@ -102,8 +102,9 @@ class Scenario(StrictModel):
         return self.reference.build()
 
     def streams(self) -> dict[str, np.random.Generator]:
-        """Independent generators for 'ugv_commands', 'initial', 'sensors', 'encoders'."""
-        names = ("ugv_commands", "initial", "sensors", "encoders")
+        """Independent generators for 'ugv_commands', 'initial', 'sensors', 'encoders', 'camera',
+        'autopilot' (new names go at the end: the earlier streams stay as they were)."""
+        names = ("ugv_commands", "initial", "sensors", "encoders", "camera", "autopilot")
         seqs = np.random.SeedSequence(self.seed).spawn(len(names))
         return {n: np.random.default_rng(s) for n, s in zip(names, seqs)}
 

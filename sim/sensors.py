@@ -231,3 +231,30 @@ class OdometryMotionSource:
         if est.valid:
             self.latest = UGVMotion(stamp_s=est.stamp_s, v_x=est.v_x, a_x=est.a_x, omega_z=est.omega_z)
         return self.latest
+
+
+class AutopilotSensor:
+    """``tags`` perception: the autopilot's attitude q_W_B (wxyz) and body rates omega_B (rad/s,
+    B) as the UAV agent reads them, with white noise and a pure delay (``autopilot:`` in
+    configs/sim.yaml), one sample per controller period; and the gimbal's angle feedback with the
+    ``measurement`` section's gimbal noise and latency. ``sample`` returns what arrives now:
+    ((stamp_s, q_W_B, omega_B), (stamp_s, gimbal_angle)) — stamps are capture times."""
+
+    def __init__(self, cfg: SimConfig, rng: np.random.Generator):
+        self.cfg = cfg.autopilot
+        self.gimbal_sigma_rad = cfg.measurement.gimbal_sigma_rad
+        period = cfg.rates.controller_period_s
+        self.rng = rng
+        self._att = _DelayLine(_delay_steps(self.cfg.latency_s, period))
+        self._gim = _DelayLine(_delay_steps(cfg.measurement.gimbal_latency_s, period))
+
+    def sample(self, t_s: float, q_W_B: np.ndarray, omega_B: np.ndarray, gimbal_angle_rad: float):
+        n = self.rng.standard_normal(7)
+        dtheta = self.cfg.attitude_sigma_rad * n[0:3]
+        ang = float(np.linalg.norm(dtheta))
+        q = np.asarray(q_W_B, dtype=float)
+        q = q if ang == 0.0 else quat_mul(q, quat_from_axis_angle(dtheta, ang))
+        w = np.asarray(omega_B, dtype=float) + self.cfg.rate_sigma_rad_s * n[3:6]
+        att = self._att.push((t_s, q / np.linalg.norm(q), w))
+        gim = self._gim.push((t_s, float(gimbal_angle_rad) + self.gimbal_sigma_rad * n[6]))
+        return att, gim
