@@ -107,4 +107,107 @@ def _install_stop_handlers(stop: threading.Event) -> None:
         signal.signal(sig, lambda _s, _f: stop.set())
 
 
-SIM_COMMANDS: list[SimCommand] = [add_ugv]
+# --------------------------------------------------------------------------------------------
+# copa sim vehicle
+# --------------------------------------------------------------------------------------------
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def add_vehicle(nested) -> None:
+    p = nested.add_parser(
+        "vehicle", help="run the simulator as a PX4 vehicle over MAVLink (UDP) in real time, with the UGV over Zenoh",
+        description="Run the scenario's UAV (RotorPy), gimbal and UGV in real time. The UAV speaks MAVLink 2 as PX4 "
+        "SITL does toward an offboard computer (sends to --mavlink-out, answers whoever talks to it); the UGV "
+        "publishes its encoder ticks and truth over Zenoh as `copa sim ugv` does. See sim/vehicle/README.md.",
+    )
+    p.add_argument("--scenario", required=True, help="scenario YAML (e.g. scenarios/random.yaml)")
+    p.add_argument("--config", default="mavlink.yaml",
+                   help="YAML with a sim_vehicle section (default: configs/mavlink.yaml)")
+    p.add_argument("--sim-config", default="sim.yaml", help="simulator YAML (default: configs/sim.yaml)")
+    p.add_argument("--vehicle", default="vehicle.yaml", help="vehicle YAML (default: configs/vehicle.yaml)")
+    p.add_argument("--mavlink-out", type=_host_port, metavar="HOST:PORT",
+                   help="where telemetry goes (default from the config: 127.0.0.1:14540, PX4 SITL's offboard port)")
+    p.add_argument("--mavlink-listen", type=_host_port, metavar="HOST:PORT",
+                   help="UDP address the vehicle listens on (default from the config: 127.0.0.1:14580; port 0 = any)")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (mode 0600; default: signing off)")
+    p.add_argument("--start", choices=("ground", "air"), help="ground: disarmed on the ground (default); air: the "
+                   "scenario's initial state, armed, in AUTO.LOITER")
+    p.add_argument("--ugv-start", choices=("immediately", "offboard"),
+                   help="start the UGV at once (default) or when the vehicle first enters OFFBOARD")
+    p.add_argument("--no-ugv", action="store_true", help="run without the UGV and without Zenoh")
+    p.add_argument("--robot-id", default="ugv1", help="UGV id (default ugv1)")
+    p.add_argument("--seed", type=int, help="override the scenario's seed")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S wall-clock seconds (default: scenario end)")
+    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    add_cli_arguments(p)
+    p.set_defaults(func=run_vehicle)
+
+
+def run_vehicle(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=args.log_level, format=LOG_FORMAT, stream=sys.stderr)
+    import math
+
+    from common.config import load_vehicle
+    from common.transport import TransportConfig, ZenohTransport
+    from sim.config import load_sim_config
+    from sim.scenario import load_scenario
+    from sim.vehicle.config import load_vehicle_sim_config
+    from uav_agent.mavlink.errors import LinkError
+
+    name = "copa sim vehicle"
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        print(f"{name}: --duration must be a positive number of seconds, got {args.duration}", file=sys.stderr)
+        return 2
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.seed is not None:
+            scenario = scenario.model_copy(update={"seed": args.seed})
+        vehicle = load_vehicle(args.vehicle)
+        sim_cfg = load_sim_config(args.sim_config)
+        cfg = load_vehicle_sim_config(args.config)
+        ep = cfg.endpoint.model_dump()
+        if args.mavlink_out:
+            ep["send_to_host"], ep["send_to_port"] = args.mavlink_out
+        if args.mavlink_listen:
+            ep["listen_host"], ep["listen_port"] = args.mavlink_listen
+        if args.signing_key:
+            ep["signing_key_file"] = args.signing_key
+        upd = {"endpoint": type(cfg.endpoint).model_validate(ep)}
+        if args.start:
+            upd["start"] = args.start
+        if args.ugv_start:
+            upd["ugv_start"] = args.ugv_start
+        cfg = type(cfg).model_validate({**cfg.model_dump(), **{k: v.model_dump() if hasattr(v, "model_dump") else v
+                                                              for k, v in upd.items()}})
+        tcfg = None if args.no_ugv else config_from_cli(args, TransportConfig(listen=[SIM_UGV_LISTEN]))
+    except (ConfigError, ValueError) as err:
+        print(f"{name}: {err}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    _install_stop_handlers(stop)
+    transport = None
+    if tcfg is not None:
+        try:
+            transport = ZenohTransport(tcfg)
+        except Exception as err:  # noqa: BLE001 - zenoh raises ZError
+            print(f"{name}: cannot open the Zenoh session: {err}", file=sys.stderr)
+            return 3
+    from sim.vehicle.node import main
+
+    try:
+        return main(scenario, vehicle, sim_cfg, cfg, transport, args.robot_id, duration_s=args.duration, stop=stop)
+    except LinkError as err:  # the UDP endpoint or the signing key
+        print(f"{name}: {err}", file=sys.stderr)
+        return 3
+    finally:
+        if transport is not None:
+            transport.close()
+
+
+SIM_COMMANDS: list[SimCommand] = [add_ugv, add_vehicle]

@@ -180,6 +180,18 @@ class QuadrotorPlant:
             a_B_in_W=self._a.copy(),
         )
 
+    def place(self, p_B_in_W, v_B_in_W, q_W_B, omega_B, rotor_speeds=None) -> None:
+        """Overwrite the rigid-body state (world truth, as in ``state``; rotor speeds kept unless
+        given): for a host that models contact (the simulated vehicle's ground) or resets."""
+        s = self._rp_state
+        q = np.asarray(q_W_B, dtype=float)
+        s["x"] = np.array(p_B_in_W, dtype=float)
+        s["v"] = np.array(v_B_in_W, dtype=float)
+        s["q"] = quat_wxyz_to_xyzw(q / np.linalg.norm(q))
+        s["w"] = np.array(omega_B, dtype=float)
+        if rotor_speeds is not None:
+            s["rotor_speeds"] = np.array(rotor_speeds, dtype=float)
+
     def saturate(self, thrust_mps2: float, omega_B: np.ndarray) -> tuple[float, np.ndarray]:
         """The flight controller's envelope: T in [0, T_max] (m/s^2), |Omega_i| <= body_rate_max."""
         w_max = self.quad.body_rate_max_rad_s

@@ -125,10 +125,19 @@ class SimUGVNode:
                 return False
         return True
 
-    def run(self, stop: threading.Event | None = None, duration_s: float | None = None) -> None:
-        """Real time until the scenario ends, ``duration_s`` (s, wall) passes or ``stop`` is set."""
+    def start_real_time(self) -> None:
+        """Anchor simulated time 0 to now, as ``run()`` does (for a host running its own loop)."""
         if self.reads == 0:  # reading k (t_sim = k T) is due at wall start + (k - 1) T: its stamp
             self.t0_wall_s = self._wall() - self.read_period_s
+
+    def tick(self) -> bool:
+        """Publish every reading due by now (``_tick``), for a host calling at >= the read rate
+        after ``start_real_time()``; False once the scenario has ended."""
+        return self._tick()
+
+    def run(self, stop: threading.Event | None = None, duration_s: float | None = None) -> None:
+        """Real time until the scenario ends, ``duration_s`` (s, wall) passes or ``stop`` is set."""
+        self.start_real_time()
         self.loop = RateLoop(1.0 / self.read_period_s, name="sim/ugv")
         stats = self.loop.run(self._tick, stop=stop, duration_s=duration_s)
         log.info("sim ugv done: %d reads, t_sim %.2f s, %d overruns, %d re-anchors", self.reads, self.t_sim_s,
