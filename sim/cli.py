@@ -14,7 +14,7 @@ import sys
 import threading
 from typing import Callable
 
-from common.config import ConfigError
+from common.config import ConfigError, parse_config
 from common.transport import add_cli_arguments, config_from_cli
 
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -171,20 +171,18 @@ def run_vehicle(args: argparse.Namespace) -> int:
         vehicle = load_vehicle(args.vehicle)
         sim_cfg = load_sim_config(args.sim_config)
         cfg = load_vehicle_sim_config(args.config)
-        ep = cfg.endpoint.model_dump()
+        data = cfg.model_dump()
+        ep = data["endpoint"]
         if args.mavlink_out:
             ep["send_to_host"], ep["send_to_port"] = args.mavlink_out
         if args.mavlink_listen:
             ep["listen_host"], ep["listen_port"] = args.mavlink_listen
         if args.signing_key:
             ep["signing_key_file"] = args.signing_key
-        upd = {"endpoint": type(cfg.endpoint).model_validate(ep)}
-        if args.start:
-            upd["start"] = args.start
-        if args.ugv_start:
-            upd["ugv_start"] = args.ugv_start
-        cfg = type(cfg).model_validate({**cfg.model_dump(), **{k: v.model_dump() if hasattr(v, "model_dump") else v
-                                                              for k, v in upd.items()}})
+        for opt in ("start", "ugv_start"):
+            if getattr(args, opt):
+                data[opt] = getattr(args, opt)
+        cfg = parse_config(data, type(cfg), "the command line")
         tcfg = None if args.no_ugv else config_from_cli(args, TransportConfig(listen=[SIM_UGV_LISTEN]))
     except (ConfigError, ValueError) as err:
         print(f"{name}: {err}", file=sys.stderr)

@@ -667,15 +667,20 @@ class MavlinkLink(FlightControllerLink):
             mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, self._system_status))
 
     def _maybe_request_rates(self) -> None:
-        if not self.cfg.message_rates_hz or self._rates_requested_for == self._session or self.target_system == 0:
-            return
-        if self._heartbeat is None:
+        """Once per (re)connection: the configured message rates and, for a gimbal-v2 driver with
+        ``take_control``, primary gimbal control. Fire and forget (this thread never waits for
+        acks; PX4 acks them and the acks are kept like any other)."""
+        if self._rates_requested_for == self._session or self.target_system == 0 or self._heartbeat is None:
             return
         self._rates_requested_for = self._session
         for name, hz in self.cfg.message_rates_hz.items():
             msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
-            # fire and forget (the receive thread must not block on acks); PX4 acks them
             self._send_command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz), 0)
+        g = self.cfg.gimbal
+        if getattr(g, "take_control", False):
+            self._send_command_long(mavlink.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
+                                    (self.cfg.source_system, self.cfg.source_component, -1, -1, 0, 0,
+                                     g.gimbal_device_id), 0, target_component=g.manager_component)
 
     def _require_target(self) -> int:
         if self.target_system == 0:
