@@ -196,8 +196,7 @@ def run_vehicle(args: argparse.Namespace) -> int:
         except Exception as err:  # noqa: BLE001 - zenoh raises ZError
             print(f"{name}: cannot open the Zenoh session: {err}", file=sys.stderr)
             return 3
-    from sim.vehicle.node import main
-
+    main = _import_vehicle_main()
     try:
         return main(scenario, vehicle, sim_cfg, cfg, transport, args.robot_id, duration_s=args.duration, stop=stop)
     except LinkError as err:  # the UDP endpoint or the signing key
@@ -206,6 +205,22 @@ def run_vehicle(args: argparse.Namespace) -> int:
     finally:
         if transport is not None:
             transport.close()
+
+
+def _import_vehicle_main():
+    """``sim.vehicle.node.main``, imported without torch: rotorpy's multirotor module imports torch
+    optionally (batched dynamics, unused here), which costs ~3 s of start-up and ~2.4 s of
+    interpreter exit after SIGTERM on this machine. The optional import is made to fail (rotorpy
+    catches the ImportError) and torch is importable again afterwards."""
+    blocked = "torch" not in sys.modules
+    if blocked:
+        sys.modules["torch"] = None  # type: ignore[assignment]
+    try:
+        from sim.vehicle.node import main
+    finally:
+        if blocked and sys.modules.get("torch", 0) is None:
+            del sys.modules["torch"]
+    return main
 
 
 SIM_COMMANDS: list[SimCommand] = [add_ugv, add_vehicle]

@@ -208,3 +208,22 @@ def test_ugv_is_published_and_the_frame_hook_runs(mh):
         w = worlds[-1]
         assert w.ugv is not None and w.p_B_in_W.shape == (3,) and w.mode == "POSCTL"
         assert node.sink_errors == len(worlds)
+
+
+def test_ugv_waits_for_offboard_when_asked(mh):
+    bus = InMemoryBus()
+    sub = InMemoryTransport(bus, fleet="t").subscribe(topic("ugv_encoders"), "ugv1", queue_size=256)
+    with mh.sim_vehicle(transport=InMemoryTransport(bus, fleet="t"), start="air", ugv_start="offboard") as (node, port):
+        with mh.link_to(port) as link:
+            link.wait_heartbeat(5.0)
+            link.set_hover_thrust(0.4)
+            time.sleep(0.3)
+            assert sub.drain() == [] and not node.ugv_started
+            for _ in range(20):
+                link.send_rates_thrust(9.81, np.zeros(3))
+                time.sleep(0.01)
+            assert link.set_mode("OFFBOARD").accepted
+            for _ in range(40):
+                link.send_rates_thrust(9.81, np.zeros(3))
+                time.sleep(0.01)
+            assert node.ugv_started and len(sub.drain()) > 5
