@@ -35,7 +35,7 @@ from sim.quadrotor import QuadrotorPlant
 from sim.scenario import InitialState
 from sim.vehicle.autopilot import Navigator, PositionController, Target, yaw_of
 from sim.vehicle.commander import Commander
-from sim.vehicle.config import VehicleSimConfig
+from sim.vehicle.config import Px4ParamsConfig, VehicleSimConfig
 from uav_agent.mavlink import frames, px4
 from uav_agent.mavlink._pymavlink import mavlink
 from uav_agent.mavlink.gimbal import actuator_to_angle
@@ -88,7 +88,9 @@ class WorldState:
 
 
 class ParamStore:
-    """PX4 parameters by name: values (float or int), their MAV_PARAM_TYPE, stable indices."""
+    """PX4 parameters by name: values (float or int), their MAV_PARAM_TYPE, stable indices.
+    PARAM_SET values outside the config's range (``Px4ParamsConfig``; MPC_THR_HOVER PX4's
+    [0.1, 0.8]) are refused: the echo then carries the value kept."""
 
     def __init__(self, values: dict[str, float | int], hover_thrust: float):
         self.values: dict[str, float | int] = {"MPC_THR_HOVER": float(hover_thrust), **values}
@@ -103,9 +105,20 @@ class ParamStore:
     def set(self, name: str, value: float | int) -> bool:
         if name not in self.values:
             return False
-        v = int(value) if self.type_of(name) != px4.PARAM_REAL32 else float(value)
-        if isinstance(v, float) and not math.isfinite(v):
+        if self.type_of(name) == px4.PARAM_REAL32:
+            v = float(value)
+        elif isinstance(value, float) and not value.is_integer():
             return False
+        else:
+            v = int(value)
+        if name == "MPC_THR_HOVER":
+            if not 0.1 <= v <= 0.8:
+                return False
+        else:
+            try:
+                Px4ParamsConfig.model_validate({**{k: x for k, x in self.values.items() if k != "MPC_THR_HOVER"}, name: v})
+            except ValueError:
+                return False
         self.values[name] = v
         return True
 
@@ -175,7 +188,7 @@ class SimVehicle:
         self._accel_W = np.zeros(3)
         self.counts: Counter[str] = Counter({k: 0 for k in (
             "setpoints", "setpoints_rejected", "commands", "commands_unsupported", "other_target", "unhandled",
-            "hard_landings", "gimbal_not_in_control", "setup_signing_refused")})
+            "hard_landings", "gimbal_not_in_control", "setup_signing_refused", "malformed", "params_refused")})
         self.streams = {name: _Stream(rate) for name, rate in cfg.streams.model_dump().items()}
         self._builders = {
             "HEARTBEAT": self._heartbeat, "ATTITUDE": self._attitude, "ATTITUDE_QUATERNION": self._attitude_q,
@@ -283,7 +296,11 @@ class SimVehicle:
             if t != "HEARTBEAT":
                 self.counts["unhandled"] += 1
             return
-        h(self, msg)
+        try:
+            h(self, msg)
+        except Exception as err:  # noqa: BLE001 - a malformed message never stops the vehicle
+            self.counts["malformed"] += 1
+            log.warning("vehicle: %s from system %d refused: %s", t, msg.get_srcSystem(), err)
 
     def _on_set_attitude_target(self, m) -> None:
         if not self._for_us(m.target_system, m.target_component):
@@ -329,7 +346,7 @@ class SimVehicle:
             self.counts["setpoints_rejected"] += 1
             return
         s = self.plant.state
-        yaw = yaw_of(s.q_W_B) if mask & YAW_IGNORE or not math.isfinite(m.yaw) else 0.5 * math.pi - m.yaw
+        yaw = yaw_of(s.q_W_B) if mask & YAW_IGNORE or not math.isfinite(m.yaw) else frames.yaw_ned_to_w(m.yaw)
         prm = self.params
         self.offboard_sp = ("posvel", Target(p, v, yaw, float(prm("MPC_XY_VEL_MAX")), float(prm("MPC_Z_VEL_MAX_UP")),
                                              float(prm("MPC_Z_VEL_MAX_DN"))))
@@ -517,6 +534,8 @@ class SimVehicle:
             return
         if self.params.set(name, value):
             log.info("vehicle: parameter %s = %s", name, value)
+        else:
+            self.counts["params_refused"] += 1
         self._send_param(name)  # the echo carries the value now held
 
     def _send_param(self, name: str) -> None:

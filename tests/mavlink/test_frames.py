@@ -116,3 +116,13 @@ def test_gimbal_earth_frame_quaternion_to_vehicle_frame():
 
     q_E_G = quat_mul(q_yaw, q_V_G)
     assert same_rotation(frames.gimbal_q_earth_to_vehicle(q_E_G, yaw), q_V_G)
+
+
+def test_yaw_both_ways():
+    assert frames.yaw_ned_to_w(0.0) == pytest.approx(math.pi / 2)  # north = W's +y
+    assert frames.yaw_ned_to_w(math.pi / 2) == pytest.approx(0.0)  # east = W's +x
+    for yaw in np.linspace(-3.1, 3.1, 13):
+        assert frames.yaw_w_to_ned(frames.yaw_ned_to_w(yaw)) == pytest.approx(yaw)
+        q_ned = frames.quat_from_euler_zyx(0.0, 0.0, yaw)
+        R = quat_to_rot(frames.q_ned_frd_to_w_b(q_ned))
+        assert math.atan2(R[1, 0], R[0, 0]) == pytest.approx(frames.yaw_ned_to_w(yaw))

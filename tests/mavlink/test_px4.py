@@ -50,3 +50,11 @@ def test_result_names():
     assert px4.result_name(0) == "ACCEPTED"
     assert px4.result_name(1) == "TEMPORARILY_REJECTED"
     assert px4.result_name(None) == "NO_ACK"
+
+
+def test_offboard_failsafe_check():
+    assert px4.offboard_failsafe_problems(1.0, 4) == []
+    assert px4.offboard_failsafe_problems(0.5, 5) == []
+    assert "COM_OBL_RC_ACT = 0 (Position)" in px4.offboard_failsafe_problems(1.0, 0)[0]
+    assert len(px4.offboard_failsafe_problems(0.0, 7)) == 2
+    assert "COM_OF_LOSS_T" in px4.offboard_failsafe_problems(math.inf, 4)[0]

@@ -115,6 +115,22 @@ def quat_from_euler_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
     ]))
 
 
+def yaw_ned_to_w(yaw_ned_rad: float) -> float:
+    """Heading in NED (0 = North, positive clockwise seen from above) -> yaw of x_B in W (ENU:
+    0 = East, positive counter-clockwise), wrapped to (-pi, pi]."""
+    return _wrap(HALF_PI - float(yaw_ned_rad))
+
+
+def yaw_w_to_ned(yaw_w_rad: float) -> float:
+    """Yaw in W (ENU) -> heading in NED, wrapped to (-pi, pi]."""
+    return _wrap(HALF_PI - float(yaw_w_rad))
+
+
+def _wrap(a: float) -> float:
+    a = math.fmod(a + math.pi, 2.0 * math.pi)
+    return (a + 2.0 * math.pi if a <= 0.0 else a) - math.pi
+
+
 # ------------------------------------------------------------------ thrust
 
 

@@ -172,3 +172,24 @@ COM_OF_LOSS_T = "COM_OF_LOSS_T"  # offboard setpoint timeout (s)
 COM_OBL_RC_ACT = "COM_OBL_RC_ACT"  # offboard-loss action (0 Position, 1 Altitude, 2 Stabilized, 3 Return,
 #                                    4 Land, 5 Hold, 6 Terminate, 7 Disarm; PX4 failsafe.cpp)
 FORCE_ARM_DISARM_MAGIC = 21196  # MAV_CMD_COMPONENT_ARM_DISARM param2: skip checks (PX4 Commander.cpp)
+
+OFFBOARD_LOSS_ACTION_NAMES = {0: "Position", 1: "Altitude", 2: "Stabilized", 3: "Return", 4: "Land", 5: "Hold",
+                              6: "Terminate", 7: "Disarm"}
+# Without a pilot on RC sticks, only actions the vehicle flies by itself are safe for an offboard
+# agent: Return, Land, Hold. Position / Altitude / Stabilized expect a pilot; Terminate and Disarm
+# drop the vehicle.
+SAFE_OFFBOARD_LOSS_ACTIONS = frozenset({3, 4, 5})
+
+
+def offboard_failsafe_problems(loss_timeout_s: float, loss_action: int, max_timeout_s: float = 2.0,
+                               safe_actions: frozenset[int] = SAFE_OFFBOARD_LOSS_ACTIONS) -> list[str]:
+    """Reasons (empty if none) why COM_OF_LOSS_T / COM_OBL_RC_ACT are unsafe to arm with: a
+    timeout outside (0, max_timeout_s] s, or an action outside ``safe_actions``."""
+    problems = []
+    if not (math.isfinite(loss_timeout_s) and 0.0 < loss_timeout_s <= max_timeout_s):
+        problems.append(f"COM_OF_LOSS_T = {loss_timeout_s:g} s (must be in (0, {max_timeout_s:g}] s)")
+    if int(loss_action) not in safe_actions:
+        name = OFFBOARD_LOSS_ACTION_NAMES.get(int(loss_action), "unknown")
+        allowed = ", ".join(f"{a} ({OFFBOARD_LOSS_ACTION_NAMES[a]})" for a in sorted(safe_actions))
+        problems.append(f"COM_OBL_RC_ACT = {loss_action} ({name}); use {allowed}")
+    return problems
