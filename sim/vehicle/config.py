@@ -14,7 +14,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from common.config import ConfigError, StrictModel, load_yaml, parse_config
+from common.config import StrictModel, parse_config
 
 
 class EndpointConfig(StrictModel):
@@ -154,7 +154,6 @@ def load_vehicle_sim_config(path: str | Path | None = "mavlink.yaml") -> Vehicle
     """The ``sim_vehicle`` section of a YAML file (default ``configs/mavlink.yaml``)."""
     if path is None:
         return VehicleSimConfig()
-    data = load_yaml(path) or {}
-    if not isinstance(data, dict) or set(data) - {"link", "sim_vehicle"}:
-        raise ConfigError(f"invalid configuration in {path}: top-level keys must be 'link' / 'sim_vehicle'")
-    return parse_config(data.get("sim_vehicle"), VehicleSimConfig, f"{path} [sim_vehicle]")
+    from uav_agent.mavlink.config import SIM_VEHICLE_SECTION, load_sections
+
+    return parse_config(load_sections(path).get(SIM_VEHICLE_SECTION), VehicleSimConfig, f"{path} [{SIM_VEHICLE_SECTION}]")

@@ -22,7 +22,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Field, field_validator, model_validator
 
-from common.config import StrictModel, load_yaml, parse_config
+from common.config import ConfigError, StrictModel, load_yaml, parse_config
 
 LISTEN_SCHEMES = ("udpin", "udp", "tcpin")
 NET_SCHEMES = LISTEN_SCHEMES + ("udpout", "tcp")
@@ -192,13 +192,18 @@ class MavlinkLinkConfig(StrictModel):
         return parse_connection(self.connection)
 
 
+def load_sections(path: str | Path) -> dict:
+    """The YAML mapping of ``configs/mavlink.yaml`` (or another file): only the sections
+    ``link`` and ``sim_vehicle`` are allowed at the top level (ConfigError otherwise)."""
+    data = load_yaml(path) or {}
+    allowed = {LINK_SECTION, SIM_VEHICLE_SECTION}
+    if not isinstance(data, dict) or set(data) - allowed:
+        got = sorted(set(data) - allowed) if isinstance(data, dict) else type(data).__name__
+        raise ConfigError(f"invalid configuration in {path}: top-level keys must be "
+                          f"'{LINK_SECTION}' / '{SIM_VEHICLE_SECTION}' (got {got})")
+    return data
+
+
 def load_link_config(path: str | Path = "mavlink.yaml") -> MavlinkLinkConfig:
     """The ``link`` section of a YAML file (default ``configs/mavlink.yaml``); ConfigError names the field."""
-    data = load_yaml(path) or {}
-    if not isinstance(data, dict) or set(data) - {LINK_SECTION, SIM_VEHICLE_SECTION}:
-        raise_bad = data if not isinstance(data, dict) else sorted(set(data) - {LINK_SECTION, SIM_VEHICLE_SECTION})
-        from common.config import ConfigError
-
-        raise ConfigError(f"invalid configuration in {path}: top-level keys must be '{LINK_SECTION}' / "
-                          f"'{SIM_VEHICLE_SECTION}' (got {raise_bad!r})")
-    return parse_config(data.get(LINK_SECTION), MavlinkLinkConfig, f"{path} [{LINK_SECTION}]")
+    return parse_config(load_sections(path).get(LINK_SECTION), MavlinkLinkConfig, f"{path} [{LINK_SECTION}]")
