@@ -48,3 +48,54 @@ encoders:
 limits:
   out_of_range_m: 5.0           # horizontal UAV-UGV distance that ends a trial (paper)
   min_height_m: 0.0             # UAV below the ground: crashed
+render:                         # simulated camera (sim/render); schema sim/config.py RenderConfig
+  rate_hz: 30.0                 # frames per simulated second, on average (captured on controller steps)
+  latency_s: 0.03               # capture (mid-exposure) -> delivery, rounded to controller steps
+  latency_jitter_s: 0.0         # uniform +- jitter on the latency (frames stay in order)
+  encoding: mono8               # mono8 | bgr8 (grey in three channels)
+  scene_seed: 0                 # ground and clutter layout
+  map_step_px: 8                # ground map, haze and sky on an 8 px grid, interpolated (the UGV is always per pixel); 1, 4, 8, 16
+  exposure:
+    exposure_time_s: 0.004      # shutter: sets the motion-blur length
+    gain: 1.0                   # output DN per scene DN
+    drift_sigma: 0.08           # slow auto-exposure wander, 1 sigma of log gain (~8 %)
+    drift_time_constant_s: 4.0
+    step_rate_hz: 0.05          # sudden exposure changes, one per 20 s on average
+    step_sigma: 0.25            # 1 sigma of the log-gain level after a step (~25 %)
+  noise:                        # sigma^2 = read^2 + shot * I (DN); saturated pixels carry none
+    read_sigma_dn: 1.5
+    shot_dn: 0.06               # at I = 128: sigma ~ 3.1 DN
+    bank_frames: 4              # N(0,1) drawn once, a random window per frame
+  blur:                         # line kernel along the image motion, length = image speed x exposure
+    enabled: true
+    min_length_px: 0.5
+    max_length_px: 64.0
+  optics:
+    psf_sigma_px: 0.5           # Gaussian lens blur, px; 0 = off
+    mip_bias: 0.0               # texture pyramid level offset, octaves (+ = blurrier)
+  ground:                       # plane z = 0 of W: seamless procedural tile (fractal noise, 2 materials, grain, seams)
+    tile_px: 2048               # 20.48 m tile at 1 cm
+    m_per_px: 0.01
+    mean_dn: 115.0
+    structure_dn: 18.0
+    structure_scale_m: 2.0
+    material_dn: 22.0
+    material_scale_m: 3.0
+    grain_dn: 6.0
+    grain_scale_m: 0.015
+    seams_per_100m2: 4.0
+  clutter:                      # flat static objects on the ground; decoys never decode as tags
+    per_100m2: 5.0
+    size_m: [0.15, 0.9]
+    decoy_fraction: 0.2
+  ugv:
+    plate_size_m: [0.9, 0.7]    # dark top plate around the bundle, along x_N, y_N
+    plate_dn: 50.0
+    bundle_black_dn: 22.0       # printed black
+    bundle_white_dn: 205.0      # printed white
+  sky:
+    horizon_dn: 225.0
+    zenith_dn: 180.0
+    gradient_elevation_deg: 15.0  # sky brightness from horizon to zenith: 63 % of the way at this elevation
+    haze_start_m: 25.0          # aerial haze beyond this distance
+    haze_visibility_m: 300.0

@@ -1,5 +1,6 @@
 """Simulator configuration (``configs/sim.yaml``): rates, UAV plant parameters and integrator,
-gimbal servo, sensor noise and latency, UGV-motion messages, wheel-encoder noise, trial limits.
+gimbal servo, sensor noise and latency, UGV-motion messages, wheel-encoder noise, trial limits,
+the camera renderer (``render:``, ``RenderConfig``).
 
 Every constant of ``sim/`` lives here; the robots' geometry and envelope live in
 ``common.config.VehicleConfig`` (``configs/vehicle.yaml``). Units are in the field names; angles
@@ -12,7 +13,7 @@ import math
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from common.config import StrictModel, load_config
 
@@ -148,6 +149,158 @@ class TrialLimitsConfig(StrictModel):
     min_height_m: float = Field(0.0, description="UAV below this world height: crashed")
 
 
+# ------------------------------------------------------------------------------------ renderer
+
+
+class _FiniteModel(StrictModel):
+    """A StrictModel whose floats must be finite (inf / NaN are errors)."""
+
+    model_config = ConfigDict(allow_inf_nan=False)
+
+
+class ExposureConfig(_FiniteModel):
+    """Exposure time (sets the motion-blur length) and the brightness gain's changes over time:
+    gain(t) = gain * exp(drift(t) + step(t)), drift an Ornstein-Uhlenbeck process in log units
+    (slow auto-exposure wander), step a level redrawn ~ N(0, step_sigma) at Poisson events
+    (sudden exposure changes)."""
+
+    exposure_time_s: float = Field(0.004, gt=0.0, le=0.1, description="shutter time, s")
+    gain: float = Field(1.0, gt=0.0, le=16.0, description="nominal gain: output DN per scene DN")
+    drift_sigma: float = Field(0.08, ge=0.0, le=2.0, description="stationary 1 sigma of the log-gain drift")
+    drift_time_constant_s: float = Field(4.0, gt=0.0, le=3600.0, description="correlation time of the drift")
+    step_rate_hz: float = Field(0.05, ge=0.0, le=100.0, description="mean rate of exposure steps (Poisson)")
+    step_sigma: float = Field(0.25, ge=0.0, le=2.0, description="1 sigma of the log-gain level after a step")
+
+
+class SensorNoiseConfig(_FiniteModel):
+    """Per-pixel noise in output DN (8-bit): sigma^2 = read_sigma_dn^2 + shot_dn * I, I the
+    pixel's signal after the gain (DN); saturated pixels (255) carry none."""
+
+    read_sigma_dn: float = Field(1.5, ge=0.0, le=64.0, description="Gaussian read noise, DN, 1 sigma")
+    shot_dn: float = Field(0.06, ge=0.0, le=16.0, description="shot-noise variance per DN of signal, DN")
+    bank_frames: int = Field(4, ge=2, le=32, description="frames of N(0,1) drawn once; each frame takes a random window")
+
+
+class MotionBlurConfig(_FiniteModel):
+    """Line-kernel blur along each layer's image motion during the exposure (length = image
+    speed x exposure time); the ground and the UGV get their own streak (relative motion)."""
+
+    enabled: bool = True
+    min_length_px: float = Field(0.5, ge=0.0, le=64.0, description="shorter streaks are not blurred, px")
+    max_length_px: float = Field(64.0, gt=0.0, le=512.0, description="streaks are capped at this length, px")
+
+
+class OpticsConfig(_FiniteModel):
+    """Lens blur (Gaussian PSF) and texture filtering."""
+
+    psf_sigma_px: float = Field(0.5, ge=0.0, le=8.0, description="Gaussian PSF 1 sigma, px; 0 = off")
+    mip_bias: float = Field(0.0, ge=-4.0, le=4.0, description="texture pyramid level offset, octaves (+ = blurrier)")
+
+
+class GroundConfig(_FiniteModel):
+    """The ground (plane z = 0 of W): a procedural, seamlessly tiling texture of fractal noise
+    (no periodic pattern within a tile), two materials with irregular borders, fine grain, and
+    dark seams. DN are scene brightness at gain 1."""
+
+    tile_px: int = Field(2048, ge=256, le=8192, description="tile side, px (a power of two)")
+    m_per_px: float = Field(0.01, gt=0.0, le=0.2, description="ground texel size, m")
+    mean_dn: float = Field(115.0, ge=0.0, le=255.0)
+    structure_dn: float = Field(18.0, ge=0.0, le=128.0, description="1 sigma of the fractal structure")
+    structure_scale_m: float = Field(2.0, gt=0.0, le=50.0, description="largest scale of the structure, m")
+    material_dn: float = Field(22.0, ge=0.0, le=128.0, description="brightness step between the two materials")
+    material_scale_m: float = Field(3.0, gt=0.0, le=50.0, description="size of the material regions, m")
+    grain_dn: float = Field(6.0, ge=0.0, le=64.0, description="1 sigma of the fine grain")
+    grain_scale_m: float = Field(0.015, gt=0.0, le=1.0, description="grain correlation length, m")
+    seams_per_100m2: float = Field(4.0, ge=0.0, le=100.0, description="dark cracks / tar seams")
+
+    @model_validator(mode="after")
+    def _check_tile(self) -> "GroundConfig":
+        if self.tile_px & (self.tile_px - 1):
+            raise ValueError("tile_px must be a power of two")
+        return self
+
+
+class ClutterConfig(_FiniteModel):
+    """Static flat objects on the ground (in W, drawn into the ground tile): boxes, plates, discs,
+    paint markings, and decoys (black-bordered squares with random bits, checked at build time
+    to never decode as a valid tag). Distractors for the detector."""
+
+    per_100m2: float = Field(5.0, ge=0.0, le=200.0, description="objects per 100 m^2 of ground")
+    size_m: tuple[float, float] = Field((0.15, 0.9), description="min, max object size, m")
+    decoy_fraction: float = Field(0.2, ge=0.0, le=1.0, description="share of decoys among the objects")
+
+    @model_validator(mode="after")
+    def _check_size(self) -> "ClutterConfig":
+        lo, hi = self.size_m
+        if not 0.0 < lo <= hi <= 10.0:
+            raise ValueError("size_m must be 0 < min <= max <= 10")
+        return self
+
+
+class UGVAppearanceConfig(_FiniteModel):
+    """The UGV as the camera sees it: a dark top plate centred on N's origin (x_N forward) with
+    the bundle texture on it; the bundle's print (0 black .. 255 white) maps to these DN."""
+
+    plate_size_m: tuple[float, float] = Field((0.9, 0.7), description="plate length along x_N, width along y_N, m")
+    plate_dn: float = Field(50.0, ge=0.0, le=255.0)
+    bundle_black_dn: float = Field(22.0, ge=0.0, le=255.0, description="printed black (~5 % reflectance)")
+    bundle_white_dn: float = Field(205.0, ge=0.0, le=255.0, description="printed white (~80 % reflectance)")
+
+    @model_validator(mode="after")
+    def _check_plate(self) -> "UGVAppearanceConfig":
+        if not all(0.0 < v <= 20.0 for v in self.plate_size_m):
+            raise ValueError("plate_size_m must be in (0, 20] m")
+        return self
+
+
+class SkyConfig(_FiniteModel):
+    """Sky above the horizon (brightness by elevation) and aerial haze over the distant ground:
+    alpha = 1 - exp(-(d - haze_start_m) / haze_visibility_m) beyond haze_start_m."""
+
+    horizon_dn: float = Field(225.0, ge=0.0, le=255.0)
+    zenith_dn: float = Field(180.0, ge=0.0, le=255.0)
+    gradient_elevation_deg: float = Field(
+        15.0, gt=0.0, le=90.0, description="elevation over which the sky goes 63 % of the way to zenith_dn"
+    )
+    haze_start_m: float = Field(25.0, ge=0.0, le=10000.0)
+    haze_visibility_m: float = Field(300.0, gt=0.0, le=100000.0)
+
+
+class RenderConfig(_FiniteModel):
+    """``render:`` — the simulated camera (``sim/render``): frame rate and latency, exposure,
+    noise, blur, optics, and the scene (ground, clutter, UGV, sky), all deterministic from
+    ``scene_seed`` (scene) and the renderer's rng (noise, exposure changes)."""
+
+    rate_hz: float = Field(30.0, gt=0.0, le=1000.0, description="frames per simulated second (on average)")
+    latency_s: float = Field(0.03, ge=0.0, le=2.0, description="capture (mid-exposure) -> delivery, s")
+    latency_jitter_s: float = Field(0.0, ge=0.0, le=1.0, description="uniform +- jitter on the latency, s")
+    encoding: Literal["mono8", "bgr8"] = Field("mono8", description="output image format")
+    scene_seed: int = Field(0, ge=0, description="seed of the ground and clutter")
+    map_step_px: Literal[1, 4, 8, 16] = Field(
+        8, description="coarse grid (px) of the ground's texture map, haze and sky (interpolated; the UGV is "
+        "always mapped per pixel); 1 = ground per pixel too, with the haze on an 8 px grid"
+    )
+    exposure: ExposureConfig = ExposureConfig()
+    noise: SensorNoiseConfig = SensorNoiseConfig()
+    blur: MotionBlurConfig = MotionBlurConfig()
+    optics: OpticsConfig = OpticsConfig()
+    ground: GroundConfig = GroundConfig()
+    clutter: ClutterConfig = ClutterConfig()
+    ugv: UGVAppearanceConfig = UGVAppearanceConfig()
+    sky: SkyConfig = SkyConfig()
+
+    def ideal(self) -> "RenderConfig":
+        """A copy without sensor noise, exposure changes, motion blur or lens blur (geometry checks)."""
+        return self.model_copy(
+            update={
+                "noise": self.noise.model_copy(update={"read_sigma_dn": 0.0, "shot_dn": 0.0}),
+                "exposure": self.exposure.model_copy(update={"drift_sigma": 0.0, "step_rate_hz": 0.0}),
+                "blur": self.blur.model_copy(update={"enabled": False}),
+                "optics": self.optics.model_copy(update={"psf_sigma_px": 0.0}),
+            }
+        )
+
+
 class SimConfig(StrictModel):
     """``configs/sim.yaml``."""
 
@@ -158,6 +311,7 @@ class SimConfig(StrictModel):
     ugv_motion: UGVMotionNoiseConfig = UGVMotionNoiseConfig()
     encoders: EncoderNoiseConfig = EncoderNoiseConfig()
     limits: TrialLimitsConfig = TrialLimitsConfig()
+    render: RenderConfig = RenderConfig()
 
     def noiseless(self) -> "SimConfig":
         """A copy with every noise sigma and latency set to zero (truth in, truth out)."""
