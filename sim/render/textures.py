@@ -327,8 +327,10 @@ def synthetic_bundle(
     above with x_N right and y_N up, z = 0)."""
     d = cv2.aruco.getPredefinedDictionary(_ARUCO_DICT)
     gap = 0.07
-    half_w = big_side_m / 2 + gap + small_side_m + 0.02
-    half_h = big_side_m / 2 + 0.05
+    # white margins: with less, OpenCV's detector loses the big tag once the sheet lies on a
+    # dark plate (its candidate merges with the sheet's outline)
+    half_w = big_side_m / 2 + gap + small_side_m + 0.05
+    half_h = big_side_m / 2 + 0.08
     w = int(round(2 * half_w / m_per_px))
     h = int(round(2 * half_h / m_per_px))
     img = np.full((h, w), 255, np.uint8)
