@@ -280,6 +280,9 @@ class RenderConfig(_FiniteModel):
         8, description="coarse grid (px) of the ground's texture map, haze and sky (interpolated; the UGV is "
         "always mapped per pixel); 1 = ground per pixel too, with the haze on an 8 px grid"
     )
+    ground_downsample: Literal[1, 2] = Field(
+        1, description="render the ground, haze and sky at 1/N resolution and upsample (the UGV stays at full)"
+    )
     exposure: ExposureConfig = ExposureConfig()
     noise: SensorNoiseConfig = SensorNoiseConfig()
     blur: MotionBlurConfig = MotionBlurConfig()
@@ -290,7 +293,8 @@ class RenderConfig(_FiniteModel):
     sky: SkyConfig = SkyConfig()
 
     def ideal(self) -> "RenderConfig":
-        """A copy without sensor noise, exposure changes, motion blur or lens blur (geometry checks)."""
+        """A copy without sensor noise, exposure changes, motion blur or lens blur (geometry checks);
+        ``SimConfig.noiseless()`` uses it, with zero latency."""
         return self.model_copy(
             update={
                 "noise": self.noise.model_copy(update={"read_sigma_dn": 0.0, "shot_dn": 0.0}),
@@ -324,6 +328,7 @@ class SimConfig(StrictModel):
                             "source": "truth"}
                 ),
                 "encoders": zero(self.encoders),
+                "render": self.render.ideal().model_copy(update={"latency_s": 0.0, "latency_jitter_s": 0.0}),
             }
         )
 

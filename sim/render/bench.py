@@ -6,10 +6,11 @@ to 75 deg below the horizon, circling it, with pointing errors up to ~10 deg and
 to ~15 deg (a tilted UAV), and the velocities that make the motion blur.
 ``bench_render(n)`` renders it (defaults: ``configs/sim.yaml``'s render section, the simulated
 camera of ``configs/vehicle.yaml`` with zero distortion, the synthetic tag layout), pinned to one
-core, and returns {"p50": ms, "p99": ms, "n": n, "mean": ms}.
+core, and returns {"p50": ms, "p99": ms, "n": n, "mean": ms, "cpu_p50": ms, "cpu_p99": ms} (wall
+time; cpu_* the thread's CPU time, which a machine shared with other work inflates less).
 
 ``python -m sim.render.bench --frames 600 [--save DIR]`` prints the JSON (and writes every 60th
-frame as PNG into DIR).
+frame as PNG into DIR); ``--examples DIR`` writes ``example_frames()`` (``docs/render/``).
 """
 
 from __future__ import annotations
@@ -110,18 +111,57 @@ def bench_render(n: int = 600, seed: int = 0, pin: bool = True, cfg: RenderConfi
         renderer = CameraRenderer(K, dist, size, cfg, np.random.default_rng(seed), bundle=bundle)
         worlds = pose_sequence(n, seed, cfg.rate_hz)
         renderer.render(worlds[0])  # warm-up (first-touch of the buffers)
-        ms = []
+        ms, cpu = [], []
         for k, w in enumerate(worlds):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             img = renderer.render(w)
             ms.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.thread_time() - c0) * 1e3)
             if save_dir is not None and k % 60 == 0:
                 Path(save_dir).mkdir(parents=True, exist_ok=True)
                 cv2.imwrite(str(Path(save_dir) / f"frame_{k:04d}.png"), img)
     finally:
         cv2.setNumThreads(threads)
-    a = np.asarray(ms)
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "mean": float(a.mean()), "n": n}
+    a, b = np.asarray(ms), np.asarray(cpu)
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "mean": float(a.mean()), "n": n,
+            "cpu_p50": float(np.percentile(b, 50)), "cpu_p99": float(np.percentile(b, 99))}
+
+
+def example_frames() -> dict[str, np.ndarray]:
+    """A few frames to look at (``docs/render/``): close (1 m) and far (5 m) views of the
+    synthetic tag layout, a low, tilted view with the horizon, and one mosaic of the same view
+    motion-blurred, under-exposed and over-exposed (half size)."""
+    cfg = load_sim_config().render
+    K, _, size = default_calibration()
+    dist = np.array([-0.06, 0.01, 0.0, 0.0, 0.0])  # a mild wide-angle barrel, as a calibration would give
+    bundle, _ = synthetic_bundle()
+    p_N = np.array([4.0, -7.0, 0.0])
+    yaw = 0.5
+    v_N = 2.0 * np.array([math.cos(yaw), math.sin(yaw), 0.0])
+
+    def world(offset, look=(0.0, 0.0, 0.0), v_C=(0.0, 0.0, 0.0), w_C=(0.0, 0.0, 0.0), v_ugv=None):
+        c = p_N + np.asarray(offset, float)
+        return RenderWorld(t_s=0.0, R_W_C=look_at(c, p_N + np.asarray(look, float)), p_C_in_W=c, p_N_in_W=p_N,
+                           yaw_N_rad=yaw, v_C_in_W=np.asarray(v_C, float), omega_C_in_C=np.asarray(w_C, float),
+                           v_N_in_W=v_N if v_ugv is None else np.asarray(v_ugv, float))
+
+    def render(w, **updates):
+        exp = cfg.exposure.model_copy(update={"drift_sigma": 0.0, "step_rate_hz": 0.0, **updates})
+        r = CameraRenderer(K, dist, size, cfg.model_copy(update={"exposure": exp}), np.random.default_rng(0), bundle=bundle)
+        return r.render(w)
+
+    out = {
+        "close_1m": render(world([0.45, -0.3, 0.85], v_C=v_N, v_ugv=v_N)),
+        "far_5m": render(world([3.2, 2.0, 3.2], v_C=v_N, v_ugv=v_N)),
+        "tilted_horizon": render(world([-2.6, 0.8, 1.2], look=(0.8, -0.2, 0.0), v_C=v_N, v_ugv=v_N)),
+    }
+    w = world([1.6, -0.8, 1.5], v_C=v_N + [2.5, -2.0, 0.0], w_C=(0.6, -0.8, 0.4))
+    tiles = [render(w, exposure_time_s=0.012), render(w, gain=0.45), render(w, gain=1.9)]
+    half = [cv2.resize(t, (size[0] // 2, size[1] // 2), interpolation=cv2.INTER_AREA) for t in tiles]
+    half.append(cv2.resize(render(world([1.6, -0.8, 1.5], v_ugv=np.zeros(3))), (size[0] // 2, size[1] // 2),
+                           interpolation=cv2.INTER_AREA))
+    out["blur_dark_bright_still"] = np.vstack([np.hstack(half[:2]), np.hstack(half[2:])])
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -129,7 +169,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int, default=600, help="frames to render (default 600, 20 s at 30 Hz)")
     ap.add_argument("--seed", type=int, default=0, help="flight and noise seed (default 0)")
     ap.add_argument("--save", default=None, help="folder for every 60th frame as PNG (default: none)")
+    ap.add_argument("--examples", default=None, help="write the example frames as PNG into this folder and exit")
     args = ap.parse_args(argv)
+    if args.examples:
+        Path(args.examples).mkdir(parents=True, exist_ok=True)
+        for name, img in example_frames().items():
+            cv2.imwrite(str(Path(args.examples) / f"{name}.png"), img, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+        return 0
     if args.frames < 1:
         print("--frames must be >= 1", file=sys.stderr)
         return 2

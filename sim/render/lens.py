@@ -106,10 +106,13 @@ def undistort_pixels(u: np.ndarray, v: np.ndarray, K: np.ndarray, d: np.ndarray,
     return np.where(valid, x, 0.0), np.where(valid, y, 0.0), valid
 
 
-def pixel_rays(K: np.ndarray, d: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Every pixel's undistorted (x, y): (H, W, 2) float32, and the valid mask (H, W) bool."""
+def pixel_rays(K: np.ndarray, d: np.ndarray, size: tuple[int, int], scale: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Undistorted (x, y) of every pixel: (H, W, 2) float32, and the valid mask (H, W) bool.
+    scale > 1: of a grid at 1/scale resolution, whose pixel (i, j) covers full-resolution pixels
+    [scale j, scale (j + 1)) (its centre at scale j + (scale - 1) / 2), (ceil(H / scale), ...)."""
     w, h = size
-    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    off = (scale - 1) / 2.0
+    u, v = np.meshgrid(np.arange(math.ceil(w / scale)) * scale + off, np.arange(math.ceil(h / scale)) * scale + off)
     x, y, ok = undistort_pixels(u, v, K, d)
     return np.ascontiguousarray(np.dstack([x, y]).astype(np.float32)), ok
 

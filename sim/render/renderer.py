@@ -12,12 +12,13 @@ ranges flown). Textures are filtered by picking a mip level per frame from the f
 pixel on them (the ground's at its near part, the UGV's at the UGV); the distant ground fades
 to its mean where even that level would alias, then to the haze.
 
-Photometry, in order: ground, motion-blurred along the ground's streak; UGV composited over it
-(premultiplied alpha), blurred along its own streak (its motion relative to the camera); haze
-and sky; pixels outside the lens's valid field black; Gaussian PSF; gain (exposure process,
-clipping at 255); shot + read noise; 8-bit rounding and clipping. Streak = the image motion of a
-reference point during the exposure (the ground point on the optical axis, N's origin), from
-the camera's and the UGV's velocities.
+Photometry, in order: the ground layer (at 1/``ground_downsample`` resolution), motion-blurred
+along the ground's streak, hazed and with the sky, brought to full resolution; the UGV composited
+over it at full resolution (premultiplied alpha), blurred along its own streak (its motion
+relative to the camera); pixels outside the lens's valid field black; Gaussian PSF; gain
+(exposure process, clipping at 255); shot + read noise; 8-bit rounding and clipping. Streak = the
+image motion of a reference point during the exposure (the ground point on the optical axis,
+N's origin), from the camera's and the UGV's velocities.
 """
 
 from __future__ import annotations
@@ -44,11 +45,11 @@ _FAR_LEVELS = 4  # the far ground's level is this many octaves coarser
 _GROUND_REACH_M = 45.0  # the ground mosaics cover at least this far from the nadir (beyond: the mean)
 
 
-@functools.lru_cache(maxsize=4)
-def _rays_cached(K_bytes: bytes, d_bytes: bytes, size: tuple[int, int]):
+@functools.lru_cache(maxsize=8)
+def _rays_cached(K_bytes: bytes, d_bytes: bytes, size: tuple[int, int], scale: int = 1):
     K = np.frombuffer(K_bytes).reshape(3, 3)
     d = np.frombuffer(d_bytes)
-    rays, ok = pixel_rays(K, d, size)
+    rays, ok = pixel_rays(K, d, size, scale)
     rays.setflags(write=False)
     ok.setflags(write=False)
     return rays, ok
@@ -75,7 +76,7 @@ def _coarse_cached(K_bytes: bytes, d_bytes: bytes, size: tuple[int, int], step: 
 class RenderInfo:
     """What the last frame was made of (for tests and telemetry). Streaks in px (dx, dy);
     ugv_rect (x0, y0, x1, y1) px of the UGV's box or None; levels are mip levels;
-    haze_fraction: share of coarse samples with haze or sky."""
+    haze_fraction: share of coarse samples with haze or sky; stage_ms: wall time per stage."""
 
     t_s: float = math.nan
     gain: float = math.nan
@@ -94,6 +95,53 @@ def plane_homography(R_W_C: np.ndarray, p_C_in_W: np.ndarray) -> np.ndarray:
     r1, r2, r3 = R_W_C
     cx, cy, cz = p_C_in_W
     return np.array([cx * r3 - cz * r1, cy * r3 - cz * r2, r3])
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """A pixel grid (size (w, h)) and the coarse grid over it (``step`` px): coarse sample (i, j)
+    sits at pixel ((j - 1) step + (step - 1) / 2, (i - 1) step + (step - 1) / 2)."""
+
+    step: int
+    size: tuple[int, int]
+
+    def pixel(self, idx):
+        return (idx - 1) * self.step + (self.step - 1) / 2.0
+
+    def rect_of(self, mask: np.ndarray, margin_px: int = 0) -> tuple[int, int, int, int] | None:
+        """Pixel rect (x0, y0, x1, y1) covering the coarse cells around mask's True samples,
+        grown by margin_px, clipped to the grid; None if empty."""
+        w, h = self.size
+        ii = np.nonzero(mask.any(axis=1))[0]
+        if ii.size == 0:
+            return None
+        jj = np.nonzero(mask.any(axis=0))[0]
+        s = self.step
+        x0 = max(0, int(math.floor(self.pixel(jj[0]))) - s - margin_px)
+        x1 = min(w, int(math.ceil(self.pixel(jj[-1]))) + s + margin_px + 1)
+        y0 = max(0, int(math.floor(self.pixel(ii[0]))) - s - margin_px)
+        y1 = min(h, int(math.ceil(self.pixel(ii[-1]))) + s + margin_px + 1)
+        if x1 <= x0 or y1 <= y0:
+            return None
+        return x0, y0, x1, y1
+
+    def upsample(self, F: np.ndarray, rect: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """The coarse field F (float32, 1 or 2 channels) bilinearly at every pixel of rect (all
+        of the grid when None): what resizing all of F by the step gives, at the block's cost."""
+        w, h = self.size
+        x0, y0, x1, y1 = rect or (0, 0, w, h)
+        s = self.step
+        half = (s - 1) / 2.0
+        i_lo = max(0, int(math.floor((y0 - half) / s + 1)) - 1)
+        i_hi = min(F.shape[0] - 1, int(math.ceil((y1 - 1 - half) / s + 1)) + 1)
+        j_lo = max(0, int(math.floor((x0 - half) / s + 1)) - 1)
+        j_hi = min(F.shape[1] - 1, int(math.ceil((x1 - 1 - half) / s + 1)) + 1)
+        block = F[i_lo : i_hi + 1, j_lo : j_hi + 1]
+        if not block.flags.c_contiguous:
+            block = np.ascontiguousarray(block)
+        up = cv2.resize(block, ((j_hi - j_lo + 1) * s, (i_hi - i_lo + 1) * s), interpolation=cv2.INTER_LINEAR)
+        oy, ox = (i_lo - 1) * s, (j_lo - 1) * s
+        return up[y0 - oy : y1 - oy, x0 - ox : x1 - ox]
 
 
 class CameraRenderer:
@@ -122,10 +170,17 @@ class CameraRenderer:
         self._rays, valid = _rays_cached(kb, db, (w, h))
         self._keep = None if valid.all() else np.ascontiguousarray(np.where(valid, 255, 0).astype(np.uint8))
         self._exact_ground = cfg.map_step_px == 1
-        self._step = _STATS_STEP_PX if self._exact_ground else cfg.map_step_px
-        self._m, self._sqrt_omega = _coarse_cached(kb, db, (w, h), self._step)
-        hc2, wc2 = self._m.shape[:2]
-        self._inner = np.zeros((hc2, wc2), bool)
+        step = _STATS_STEP_PX if self._exact_ground else cfg.map_step_px
+        ds = cfg.ground_downsample
+        self._ds = ds
+        self._full = _Grid(step, (w, h))
+        self._layer = _Grid(step // ds, (math.ceil(w / ds), math.ceil(h / ds)))
+        if self._exact_ground:
+            self._layer_rays = self._rays if ds == 1 else _rays_cached(kb, db, (w, h), ds)[0]
+        m, self._sqrt_omega = _coarse_cached(kb, db, (w, h), step)
+        self._mx, self._my = np.ascontiguousarray(m[..., 0]), np.ascontiguousarray(m[..., 1])
+        self._inv_norm = 1.0 / np.linalg.norm(m, axis=2)
+        self._inner = np.zeros(m.shape[:2], bool)
         self._inner[1:-1, 1:-1] = True
         self._ground = ground_pyramid(cfg.ground, cfg.clutter, cfg.scene_seed, reach_m=_GROUND_REACH_M)
         self._ground_mean = float(self._ground[-1][0].mean())
@@ -134,6 +189,8 @@ class CameraRenderer:
         self._exposure = ExposureProcess(cfg.exposure, rng)
         self._noise = SensorNoise(cfg.noise, (h, w), rng)
         self._frame = np.empty((h, w), np.uint8)
+        lw, lh = self._layer.size
+        self._ground_img = self._frame if ds == 1 else np.empty((lh, lw), np.uint8)
         self.last_info = RenderInfo()
 
     # ------------------------------------------------------------------ helpers
@@ -157,70 +214,34 @@ class CameraRenderer:
             dx, dy = dx * cap / L, dy * cap / L
         return dx, dy
 
-    def _blur(self, img: np.ndarray, streak: tuple[float, float]) -> np.ndarray:
+    def _blur(self, img: np.ndarray, streak: tuple[float, float], scale: float = 1.0) -> np.ndarray:
+        """Line blur along streak (full-resolution px) of an image at 1/scale resolution."""
         b = self.cfg.blur
         if not b.enabled or math.hypot(*streak) < max(b.min_length_px, 1e-6):
             return img
-        return line_blur(img, streak[0], streak[1])
-
-    def _pixel(self, idx):
-        """Pixel coordinate of coarse index idx (ext grid)."""
-        return (idx - 1) * self._step + (self._step - 1) / 2.0
-
-    def _rect_of(self, mask: np.ndarray, margin_px: int) -> tuple[int, int, int, int] | None:
-        """Pixel rect (x0, y0, x1, y1) covering the coarse cells around the True samples of mask,
-        grown by margin_px, clipped to the image; None if empty."""
-        w, h = self.size
-        ii = np.nonzero(mask.any(axis=1))[0]
-        jj = np.nonzero(mask.any(axis=0))[0]
-        if ii.size == 0:
-            return None
-        s = self._step
-        x0 = max(0, int(math.floor(self._pixel(jj[0]))) - s - margin_px)
-        x1 = min(w, int(math.ceil(self._pixel(jj[-1]))) + s + margin_px + 1)
-        y0 = max(0, int(math.floor(self._pixel(ii[0]))) - s - margin_px)
-        y1 = min(h, int(math.ceil(self._pixel(ii[-1]))) + s + margin_px + 1)
-        if x1 <= x0 or y1 <= y0:
-            return None
-        return x0, y0, x1, y1
-
-    def _upsample(self, F: np.ndarray, rect: tuple[int, int, int, int]) -> np.ndarray:
-        """The coarse field F (ext grid, float32, 1 or 2 channels) bilinearly at every pixel of
-        rect: the same values as resizing all of F by the step, for the block's cost."""
-        x0, y0, x1, y1 = rect
-        s = self._step
-        half = (s - 1) / 2.0
-        i_lo = max(0, int(math.floor((y0 - half) / s + 1)) - 1)
-        i_hi = min(F.shape[0] - 1, int(math.ceil((y1 - 1 - half) / s + 1)) + 1)
-        j_lo = max(0, int(math.floor((x0 - half) / s + 1)) - 1)
-        j_hi = min(F.shape[1] - 1, int(math.ceil((x1 - 1 - half) / s + 1)) + 1)
-        block = np.ascontiguousarray(F[i_lo : i_hi + 1, j_lo : j_hi + 1])
-        up = cv2.resize(block, ((j_hi - j_lo + 1) * s, (i_hi - i_lo + 1) * s), interpolation=cv2.INTER_LINEAR)
-        oy, ox = (i_lo - 1) * s, (j_lo - 1) * s
-        return up[y0 - oy : y1 - oy, x0 - ox : x1 - ox]
-
-    # ------------------------------------------------------------------ render
+        return line_blur(img, streak[0] / scale, streak[1] / scale)
 
     def _haze_weights(self, u: np.ndarray, c_z: float, Lf: int) -> tuple[np.ndarray, np.ndarray]:
         """(1 - A, CA) of the ground at inverse distance u (1/m; u <= 0: sky / infinitely far):
         the haze over distance, and the far level's fade to the mean where a pixel's footprint
-        (flat ground: 1 / (u f sqrt(c_z u)), f the mean focal length) spans many of its texels."""
+        (flat ground: 1 / (u f sqrt(c_z u)), f the mean focal length in layer px) spans many of its
+        texels."""
         sky_cfg = self.cfg.sky
         pos = u > 0.0
         up = np.where(pos, u, 1.0)
         dist = np.where(pos, 1.0 / up, np.inf)
         w_fog = 1.0 - np.exp(-np.maximum(dist - sky_cfg.haze_start_m, 0.0) / sky_cfg.haze_visibility_m)
-        fp = np.where(pos, 1.0 / (up * self._f_px * np.sqrt(c_z * up)), np.inf)
+        fp = np.where(pos, self._ds / (up * self._f_px * np.sqrt(c_z * up)), np.inf)  # per layer px
         r0, r1 = _FAR_ALIAS_RATIO
         w_mean = np.clip((fp / (self.cfg.ground.m_per_px * 2**Lf) - r0) / (r1 - r0), 0.0, 1.0)
         keep = (1.0 - w_fog) * (1.0 - w_mean)
         CA = w_fog * sky_cfg.horizon_dn + (1.0 - w_fog) * w_mean * self._ground_mean
         return keep, CA
 
+    # ------------------------------------------------------------------ render
+
     def render(self, world: RenderWorld) -> np.ndarray:
         cfg = self.cfg
-        w, h = self.size
-        s = self._step
         R_W_C = world.R_W_C
         R_C_W = R_W_C.T
         c = world.p_C_in_W.copy()
@@ -237,58 +258,63 @@ class CameraRenderer:
         sky_cfg = cfg.sky
         g_levels = self._ground
         sg = cfg.ground.m_per_px
+        layer = self._layer
 
-        # ---- coarse grid: rays, ground points, footprints
-        d = self._m @ R_W_C.T
-        dz = d[..., 2]
-        dn = np.sqrt(np.einsum("ijk,ijk->ij", d, d))
-        sin_e = dz / dn
-        u = -sin_e / c[2]  # 1 / distance to the ground along the ray; <= 0: sky
+        # ---- coarse grid: rays d = R_W_C m (|d| = |m|), ground points, footprints
+        r1_, r2_, r3_ = R_W_C
+        mx, my = self._mx, self._my
+        dz = r3_[0] * mx + r3_[1] * my + r3_[2]
+        sin_e = dz * self._inv_norm
+        u = sin_e * (-1.0 / c[2])  # 1 / distance to the ground along the ray; <= 0: sky
         d_max = sky_cfg.haze_start_m + 10.0 * sky_cfg.haze_visibility_m
         near = u > 1.0 / d_max
-        t = np.where(near, 1.0 / (np.where(near, u, 1.0) * dn), d_max / dn)  # ray parameter, clamped far
-        Px = c[0] + t * d[..., 0]
-        Py = c[1] + t * d[..., 1]
+        # P = c + t d with t = c_z / -d_z on the ground, t = d_max / |d| (clamped) beyond
+        t = np.where(near, -c[2] / np.where(near, dz, -1.0), d_max * self._inv_norm)
+        Px = c[0] + t * (r1_[0] * mx + r1_[1] * my + r1_[2])
+        Py = c[1] + t * (r2_[0] * mx + r2_[1] * my + r2_[2])
         # m per px: sqrt of the pixel's area on the ground, distance^2 * solid angle / cos(incidence)
-        fp = np.where(near, self._sqrt_omega / (np.where(near, u, 1.0) * np.sqrt(np.abs(sin_e) + 1e-12)), np.inf)
+        u_safe = np.where(near, u, 1.0)
+        fp = np.where(near, self._sqrt_omega / (u_safe * np.sqrt(u_safe * c[2])), np.inf)
 
-        # ground level from the near ground's footprint
+        # ground level from the near ground's footprint (at the layer's resolution)
         sel = near & self._inner & (u > 1.0 / max(sky_cfg.haze_start_m, 1.0))
         if not sel.any():
             sel = near & self._inner
-        fp_g = float(np.percentile(fp[sel], 30)) if sel.any() else sg * 2 ** (len(g_levels) - 1)
+        if sel.any():
+            v = fp[sel]
+            k30 = int(0.3 * (v.size - 1))
+            fp_g = float(np.partition(v, k30)[k30]) * self._ds  # 30th percentile
+        else:
+            fp_g = sg * 2 ** (len(g_levels) - 1)
         Lg = int(np.clip(round(math.log2(max(fp_g / sg, 1e-6)) + cfg.optics.mip_bias), 0, len(g_levels) - 1))
         Lf = min(Lg + _FAR_LEVELS, len(g_levels) - 1)
         info.ground_level = Lg
         r0, r1 = _FAR_ALIAS_RATIO
         if Lf > Lg:  # near level -> far level where the near one would alias
-            w_far = np.where(near, np.clip((fp / (sg * 2**Lg) - r0) / (r1 - r0), 0.0, 1.0), 1.0)
+            w_far = np.where(near, np.clip((fp * self._ds / (sg * 2**Lg) - r0) / (r1 - r0), 0.0, 1.0), 1.0)
         else:
             w_far = np.zeros_like(fp)
         keep_c, _ = self._haze_weights(u, c[2], Lf)
         hazy = keep_c < 1.0 - 0.5 / 255.0
         gone = _erode(keep_c <= 0.5 / 255.0)  # and so are its neighbours: the map may skip it
         info.haze_fraction = float(hazy[self._inner].mean())
-
         lap("coarse")
 
-        # ---- ground: near level everywhere, the far level blended in where the near one aliases
-        frame = self._frame
+        # ---- ground layer: near level everywhere, the far level blended in where the near one aliases
+        gimg = self._ground_img
         tile0 = cfg.ground.tile_px
         nadir0 = (c[0] / sg, -c[1] / sg)  # level-0 texel coordinates of the nadir (unwrapped)
 
         def offset(L: int) -> tuple[float, float]:
             """Level-0 texel offset (multiple of the tile) placing the nadir mid-mosaic at level L."""
-            n = g_levels[L][1]
-            lo = (n / 2.0 - 0.5) * tile0
+            lo = (g_levels[L][1] / 2.0 - 0.5) * tile0
             return tuple(math.floor((v - lo) / tile0) * tile0 for v in nadir0)
 
         def coords(L: int, skip: np.ndarray) -> np.ndarray:
             oc, orr = offset(L)
-            k = 2.0**-L
             X = np.where(skip, nadir0[0], Px / sg) - oc
             Y = np.where(skip, nadir0[1], -Py / sg) - orr
-            return (np.dstack([X, Y]) * k).astype(np.float32)
+            return (np.dstack([X, Y]) * 2.0**-L).astype(np.float32)
 
         border = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=self._ground_mean)
         if self._exact_ground:
@@ -296,21 +322,18 @@ class CameraRenderer:
             H = np.diag([2.0**-Lg, 2.0**-Lg, 1.0]) @ np.array(
                 [[1 / sg, 0, -oc], [0, -1 / sg, -orr], [0, 0, 1]]
             ) @ plane_homography(R_W_C, c)
-            gmap = cv2.perspectiveTransform(self._rays, H)
+            gmap = cv2.perspectiveTransform(self._layer_rays, H)
             gmap = np.clip(np.nan_to_num(gmap, nan=-1.0, posinf=-1.0, neginf=-1.0), -1e6, 1e6, out=gmap)
         else:
-            G = coords(Lg, gone | _erode(w_far >= 1.0))
-            hc2, wc2 = G.shape[:2]
-            gmap = cv2.resize(G, (wc2 * s, hc2 * s), interpolation=cv2.INTER_LINEAR)[s : s + h, s : s + w]
-        cv2.remap(g_levels[Lg][0], gmap, None, cv2.INTER_LINEAR, dst=frame, **border)
-        rect = self._rect_of((w_far > 0.0) & ~gone, margin_px=0) if Lf > Lg else None
+            gmap = layer.upsample(coords(Lg, gone | _erode(w_far >= 1.0)))
+        cv2.remap(g_levels[Lg][0], gmap, None, cv2.INTER_LINEAR, dst=gimg, **border)
+        rect = layer.rect_of((w_far > 0.0) & ~gone) if Lf > Lg else None
         if rect is not None:
             x0, y0, x1, y1 = rect
-            far_img = cv2.remap(g_levels[Lf][0], self._upsample(coords(Lf, gone), rect), None, cv2.INTER_LINEAR, **border)
-            wf = self._upsample(w_far.astype(np.float32), rect)
-            sub = frame[y0:y1, x0:x1]
+            far_img = cv2.remap(g_levels[Lf][0], layer.upsample(coords(Lf, gone), rect), None, cv2.INTER_LINEAR, **border)
+            wf = layer.upsample(w_far.astype(np.float32), rect)
+            sub = gimg[y0:y1, x0:x1]
             np.copyto(sub, cv2.blendLinear(sub, far_img, 1.0 - wf, wf))
-
         lap("ground")
 
         # ground blur: the ground point on the optical axis (or far along it)
@@ -319,13 +342,22 @@ class CameraRenderer:
         P_ref = c + min(t_axis, sky_cfg.haze_start_m) * axis
         gs = self._streak(P_ref, np.zeros(3), world, R_C_W, T)
         info.ground_streak_px = gs
-        blurred = self._blur(frame, gs)
-        if blurred is not frame:
-            np.copyto(frame, blurred)
-
+        blurred = self._blur(gimg, gs, self._ds)
+        if blurred is not gimg:
+            np.copyto(gimg, blurred)
         lap("ground_blur")
 
-        # ---- UGV
+        # ---- haze and sky, per pixel from the interpolated inverse distance
+        if hazy.any():
+            g_e = math.sin(math.radians(sky_cfg.gradient_elevation_deg))
+            sky_d = (sky_cfg.zenith_dn - sky_cfg.horizon_dn) * (1.0 - np.exp(-np.maximum(sin_e, 0.0) / g_e))
+            self._composite_haze(gimg, u, sky_d, hazy, c[2], Lf)
+        frame = self._frame
+        if self._ds > 1:
+            cv2.resize(gimg, self.size, dst=frame, interpolation=cv2.INTER_LINEAR)
+        lap("haze")
+
+        # ---- UGV, at full resolution
         cy_, sy_ = math.cos(world.yaw_N_rad), math.sin(world.yaw_N_rad)
         pN = world.p_N_in_W
         ex, ey = Px - pN[0], Py - pN[1]
@@ -337,20 +369,13 @@ class CameraRenderer:
             us = self._streak(np.array([pN[0], pN[1], 0.0]), world.v_N_in_W, world, R_C_W, T)
             info.ugv_streak_px = us
             self._draw_ugv(world, c, inside, fp, us, info)
-
         lap("ugv")
 
-        # ---- haze and sky, per pixel from the interpolated inverse distance
-        if hazy.any():
-            g_e = math.sin(math.radians(sky_cfg.gradient_elevation_deg))
-            sky_d = (sky_cfg.zenith_dn - sky_cfg.horizon_dn) * (1.0 - np.exp(-np.maximum(sin_e, 0.0) / g_e))
-            self._composite_haze(u, sky_d, hazy, c[2], Lf)
-
-        lap("haze")
         if self._keep is not None:
             cv2.bitwise_and(frame, self._keep, dst=frame)
         if cfg.optics.psf_sigma_px > 0.0:
-            cv2.GaussianBlur(frame, (0, 0), cfg.optics.psf_sigma_px, dst=frame)
+            k = 2 * math.ceil(2.0 * cfg.optics.psf_sigma_px) + 1  # +-2 sigma: 95 % of the mass, renormalised
+            cv2.GaussianBlur(frame, (k, k), cfg.optics.psf_sigma_px, dst=frame)
 
         # ---- exposure, noise, quantisation
         gain = self._exposure.gain_at(world.t_s)
@@ -364,7 +389,7 @@ class CameraRenderer:
 
     def _draw_ugv(self, world, c, inside, fp, streak, info) -> None:
         ugv = self._ugv
-        rect = self._rect_of(inside, margin_px=int(math.ceil(math.hypot(*streak) / 2)) + 2)
+        rect = self._full.rect_of(inside, margin_px=int(math.ceil(math.hypot(*streak) / 2)) + 2)
         if rect is None:
             return
         x0, y0, x1, y1 = rect
@@ -387,25 +412,26 @@ class CameraRenderer:
         cv2.multiply(sub, cv2.bitwise_not(alpha), dst=sub, scale=1.0 / 255.0)
         cv2.add(sub, value, dst=sub)
 
-    def _composite_haze(self, u: np.ndarray, sky_d: np.ndarray, hazy: np.ndarray, c_z: float, Lf: int) -> None:
-        """out = g (1 - A) + CA + sky_d on the hazy pixels: (1 - A, CA) looked up per pixel from
-        its inverse distance u (interpolated: smooth across the horizon, unlike A), sky_d the sky's
-        brightness above horizon_dn (0 below the horizon)."""
-        rect = self._rect_of(hazy, margin_px=0)
+    def _composite_haze(self, img, u: np.ndarray, sky_d: np.ndarray, hazy: np.ndarray, c_z: float, Lf: int) -> None:
+        """img = img (1 - A) + CA + sky_d on the hazy pixels of the ground layer: (1 - A, CA)
+        looked up per pixel from its inverse distance u (interpolated: smooth across the horizon,
+        unlike A), sky_d the sky's brightness above horizon_dn (0 below the horizon)."""
+        layer = self._layer
+        rect = layer.rect_of(hazy)
         if rect is None:
             return
         x0, y0, x1, y1 = rect
         # LUT over u in [0, u_max]: u_max beyond where the haze and the fade start
         r0 = _FAR_ALIAS_RATIO[0]
-        f_sq = self._f_px * math.sqrt(c_z) * self.cfg.ground.m_per_px * 2**Lf * r0
+        f_sq = self._f_px / self._ds * math.sqrt(c_z) * self.cfg.ground.m_per_px * 2**Lf * r0
         u_max = max(1.0 / max(self.cfg.sky.haze_start_m, 1e-3), f_sq ** (-2.0 / 3.0)) * 1.05
         keep_lut, ca_lut = self._haze_weights(np.linspace(0.0, u_max, 256), c_z, Lf)
         keep_lut[0], ca_lut[0] = 0.0, self.cfg.sky.horizon_dn  # u = 0: the horizon
-        uu, sd = cv2.split(self._upsample(np.dstack([u, sky_d]).astype(np.float32), rect))
+        uu, sd = cv2.split(layer.upsample(np.dstack([u, sky_d]).astype(np.float32), rect))
         idx = cv2.convertScaleAbs(cv2.max(uu, 0.0), alpha=255.0 / u_max)
         keep = cv2.LUT(idx, keep_lut.astype(np.float32).reshape(1, 256))
         ca = cv2.LUT(idx, ca_lut.astype(np.float32).reshape(1, 256))
-        sub = self._frame[y0:y1, x0:x1]
+        sub = img[y0:y1, x0:x1]
         f = cv2.multiply(sub, keep, dtype=cv2.CV_32F)
         cv2.add(f, ca, dst=f)
         cv2.add(f, sd, dst=f)

@@ -49,11 +49,11 @@ def _dots_in_W(dots_N, world):
     return world.p_N_in_W + dots_N @ rot_z(world.yaw_N_rad).T
 
 
-@pytest.mark.parametrize("map_step_px", [8, 1])
-def test_rendered_dots_land_on_the_calibrated_projection(calib, dots, flat_cfg, map_step_px):
+@pytest.mark.parametrize("map_step_px, ground_downsample", [(8, 1), (1, 1), (8, 2)])
+def test_rendered_dots_land_on_the_calibrated_projection(calib, dots, flat_cfg, map_step_px, ground_downsample):
     K, dist, size = calib
     tex, dots_N = dots
-    cfg = flat_cfg.model_copy(update={"map_step_px": map_step_px})
+    cfg = flat_cfg.model_copy(update={"map_step_px": map_step_px, "ground_downsample": ground_downsample})
     r = CameraRenderer(K, dist, size, cfg, np.random.default_rng(0), bundle=tex)
     # tilted, rolled, off-centre (the dots reach the distorted periphery), several UGV poses
     r_max = 0.0
@@ -90,9 +90,10 @@ def test_the_ugv_moves_the_bundle_as_the_projection_says(calib, dots, flat_cfg):
     assert np.linalg.norm(moves[1] - moves[0], axis=1).min() > 20.0  # it did move, by tens of px
 
 
-def test_sky_above_the_horizon_ground_below(calib, flat_cfg):
+@pytest.mark.parametrize("ground_downsample", [1, 2])
+def test_sky_above_the_horizon_ground_below(calib, flat_cfg, ground_downsample):
     K, dist, size = calib
-    cfg = flat_cfg
+    cfg = flat_cfg.model_copy(update={"ground_downsample": ground_downsample})
     r = CameraRenderer(K, dist, size, cfg, np.random.default_rng(0))
     c = np.array([0.0, 0.0, 1.5])
     R = look_at(c, [10.0, 0.0, 1.5 + 10 * math.tan(math.radians(10))])  # 10 deg up: horizon below the centre

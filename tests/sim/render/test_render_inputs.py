@@ -59,6 +59,13 @@ def test_render_section_loads_and_names_bad_fields():
             parse_config({"render": bad}, SimConfig)
 
 
+def test_noiseless_sim_config_renders_an_ideal_camera():
+    r = SimConfig().noiseless().render
+    assert r.noise.read_sigma_dn == 0.0 and r.noise.shot_dn == 0.0 and not r.blur.enabled
+    assert r.latency_s == 0.0 and r.exposure.drift_sigma == 0.0 and r.exposure.step_rate_hz == 0.0
+    assert r.ground == RenderConfig().ground  # the scene stays
+
+
 def test_bgr8_output(calib):
     K, dist, size = calib
     cfg = RenderConfig().ideal().model_copy(update={"encoding": "bgr8"})
