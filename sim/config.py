@@ -222,8 +222,9 @@ class GroundConfig(_FiniteModel):
 
 class ClutterConfig(_FiniteModel):
     """Static flat objects on the ground (in W, drawn into the ground tile): boxes, plates, discs,
-    paint markings, and decoys (black-bordered squares with random bits, checked at build time
-    to never decode as a valid tag). Distractors for the detector."""
+    paint markings, and decoys (black-bordered squares with random bits, at least 8 bits from
+    every Tag36h11 code in every rotation: they never decode as a tag). Distractors for the
+    detector."""
 
     per_100m2: float = Field(5.0, ge=0.0, le=200.0, description="objects per 100 m^2 of ground")
     size_m: tuple[float, float] = Field((0.15, 0.9), description="min, max object size, m")

@@ -126,15 +126,26 @@ def _rect(c: np.ndarray, half: tuple[float, float], ang: float) -> np.ndarray:
     return c + corners @ R.T
 
 
-def _decoy_ok(bits: np.ndarray, detector) -> bool:
-    """True when a decoy (8x8 cells: black border + 6x6 bits) is not decoded as a tag."""
-    cell = 12
-    img = np.full((10 * cell, 10 * cell), 255, np.uint8)
-    grid = np.zeros((8, 8), np.uint8)
-    grid[1:7, 1:7] = bits * 255
-    img[cell : 9 * cell, cell : 9 * cell] = cv2.resize(grid, (8 * cell, 8 * cell), interpolation=cv2.INTER_NEAREST)
-    _, ids, _ = detector.detectMarkers(img)
-    return ids is None or len(ids) == 0
+DECOY_MIN_DISTANCE_BITS = 8  # > the dictionary's correction capacity (5 bits) with a margin
+
+
+@functools.lru_cache(maxsize=1)
+def _codebook() -> np.ndarray:
+    """Every Tag36h11 code in its 4 rotations, (587 * 4, 36) bool (white = 1, row-major)."""
+    d = cv2.aruco.getPredefinedDictionary(_ARUCO_DICT)
+    n = d.bytesList.shape[0]
+    codes = []
+    for i in range(n):
+        bits = cv2.aruco.generateImageMarker(d, i, d.markerSize + 2)[1:-1, 1:-1] > 127
+        codes.extend(np.rot90(bits, k).ravel() for k in range(4))
+    return np.array(codes)
+
+
+def _decoy_ok(bits: np.ndarray) -> bool:
+    """True when a decoy's 6x6 bits (1 = white) differ from every Tag36h11 code, in every
+    rotation, by at least DECOY_MIN_DISTANCE_BITS: no detector setting can correct it into a tag."""
+    dist = (_codebook() != np.asarray(bits, bool).ravel()).sum(axis=1)
+    return int(dist.min()) >= DECOY_MIN_DISTANCE_BITS
 
 
 def _clutter(img: np.ndarray, rng: np.random.Generator, cfg: ClutterConfig, m_per_px: float) -> None:
@@ -142,7 +153,6 @@ def _clutter(img: np.ndarray, rng: np.random.Generator, cfg: ClutterConfig, m_pe
     n = img.shape[0]
     area_m2 = (n * m_per_px) ** 2
     count = int(rng.poisson(cfg.per_100m2 * area_m2 / 100.0))
-    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(_ARUCO_DICT))
     lo, hi = cfg.size_m
     for _ in range(count):
         c = rng.uniform(0, n, 2)
@@ -169,7 +179,7 @@ def _clutter(img: np.ndarray, rng: np.random.Generator, cfg: ClutterConfig, m_pe
         else:  # decoy: tag-like square with random bits, never a valid code
             while True:
                 bits = (rng.uniform(size=(6, 6)) < 0.5).astype(np.uint8)
-                if _decoy_ok(bits, detector):
+                if _decoy_ok(bits):
                     break
             cell = size / 10.0
             _poly(img, _rect(c, (5 * cell, 5 * cell), ang), 235, n)

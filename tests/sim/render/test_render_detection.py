@@ -10,7 +10,7 @@ import pytest
 from sim.config import RenderConfig
 from sim.render.bench import look_at
 from sim.render.renderer import CameraRenderer
-from sim.render.textures import ground_tile, synthetic_bundle
+from sim.render.textures import _decoy_ok, ground_tile, synthetic_bundle
 from sim.render.world import RenderWorld
 
 
@@ -69,6 +69,18 @@ def test_the_detector_finds_the_tags_from_1_to_5_m(calib, tags, range_m, elevati
     # ~1 px is the detector's corner accuracy on small, blurred tags (the geometry itself is
     # exact to < 0.1 px: test_render_geometry)
     assert max(errs.values()) < 2.0, errs  # same corners, same order: not mirrored, not rotated
+
+
+def test_decoy_bits_are_far_from_every_code():
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+    code = cv2.aruco.generateImageMarker(d, 17, 8)[1:-1, 1:-1] > 127
+    assert not _decoy_ok(code) and not _decoy_ok(np.rot90(code))
+    near = code.copy()
+    near.flat[[0, 7, 20, 33, 35]] ^= True  # 5 bit errors: correctable, so no decoy
+    assert not _decoy_ok(near)
+    rng = np.random.default_rng(0)
+    ok = [_decoy_ok(rng.uniform(size=(6, 6)) < 0.5) for _ in range(300)]
+    assert 0.5 < np.mean(ok) < 1.0  # most random patterns qualify, not all
 
 
 def test_the_ground_and_its_decoys_never_read_as_tags(calib):
