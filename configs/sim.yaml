@@ -55,7 +55,7 @@ render:                         # simulated camera (sim/render); schema sim/conf
   encoding: mono8               # mono8 | bgr8 (grey in three channels)
   scene_seed: 0                 # ground and clutter layout
   map_step_px: 8                # ground map, haze and sky on an 8 px grid, interpolated (the UGV is always per pixel); 1, 4, 8, 16
-  ground_downsample: 1          # 2: ground, haze and sky at half resolution (~40 % less time, softer ground); the UGV stays sharp
+  ground_downsample: 2          # ground, haze and sky at half resolution, upsampled (~40 % less time than 1); the UGV is always full resolution
   exposure:
     exposure_time_s: 0.004      # shutter: sets the motion-blur length
     gain: 1.0                   # output DN per scene DN

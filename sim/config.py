@@ -282,7 +282,7 @@ class RenderConfig(_FiniteModel):
         "always mapped per pixel); 1 = ground per pixel too, with the haze on an 8 px grid"
     )
     ground_downsample: Literal[1, 2] = Field(
-        1, description="render the ground, haze and sky at 1/N resolution and upsample (the UGV stays at full)"
+        2, description="render the ground, haze and sky at 1/N resolution and upsample (the UGV stays at full)"
     )
     exposure: ExposureConfig = ExposureConfig()
     noise: SensorNoiseConfig = SensorNoiseConfig()

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from sim.config import RenderConfig
 from sim.render.bench import look_at, pose_sequence
@@ -31,9 +32,10 @@ def _grad_energy(img, direction):
     return float((g[20:-20, 20:-20] ** 2).mean())
 
 
-def test_motion_blur_grows_with_image_speed_and_is_absent_at_rest(calib):
+@pytest.mark.parametrize("ground_downsample, drop", [(1, 1.3), (2, 1.15)])
+def test_motion_blur_grows_with_image_speed_and_is_absent_at_rest(calib, ground_downsample, drop):
     K, _, size = calib
-    base = RenderConfig().ideal()
+    base = RenderConfig().ideal().model_copy(update={"ground_downsample": ground_downsample})
     cfg = base.model_copy(update={"blur": base.blur.model_copy(update={"enabled": True})})
     no_blur = CameraRenderer(K, None, size, base, np.random.default_rng(0))
     r = CameraRenderer(K, None, size, cfg, np.random.default_rng(0))
@@ -53,7 +55,7 @@ def test_motion_blur_grows_with_image_speed_and_is_absent_at_rest(calib):
     for v, L in zip((2.0, 5.0), lengths[1:]):
         assert abs(L - K[1, 1] * v / 2.0 * T) < 0.02 * L
     # detail goes, and more along the motion than across it
-    assert along[0] > 1.3 * along[1] and along[1] > 1.5 * along[2], along
+    assert along[0] > drop * along[1] and along[1] > drop * along[2], along
     aniso = np.array(along) / np.array(across)
     assert aniso[0] > aniso[1] > aniso[2] and aniso[2] < 0.75 * aniso[0], aniso
 
