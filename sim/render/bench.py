@@ -147,7 +147,8 @@ def example_frames() -> dict[str, np.ndarray]:
 
     def render(w, **updates):
         exp = cfg.exposure.model_copy(update={"drift_sigma": 0.0, "step_rate_hz": 0.0, **updates})
-        r = CameraRenderer(K, dist, size, cfg.model_copy(update={"exposure": exp}), np.random.default_rng(0), bundle=bundle)
+        cfg_e = cfg.model_copy(update={"exposure": exp})
+        r = CameraRenderer(K, dist, size, cfg_e, np.random.default_rng(0), bundle=bundle)
         return r.render(w)
 
     out = {

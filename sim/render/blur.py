@@ -36,9 +36,9 @@ def line_blur(img: np.ndarray, dx: float, dy: float, max_spacing_px: float = 1.0
     # comb positions k L / 2^m, k = 0 .. 2^m - 1, moved back by their mean to be centred
     centre = length / 2.0 - length / 2.0 ** (steps + 1)
     half = length / 2.0
-    cur = cv2.addWeighted(
-        _shifted(img, -centre * ux, -centre * uy), 0.5, _shifted(img, (half - centre) * ux, (half - centre) * uy), 0.5, 0.0
-    )
+    a = _shifted(img, -centre * ux, -centre * uy)
+    b = _shifted(img, (half - centre) * ux, (half - centre) * uy)
+    cur = cv2.addWeighted(a, 0.5, b, 0.5, 0.0)
     shift = half
     for _ in range(steps - 1):
         shift /= 2.0

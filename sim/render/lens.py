@@ -15,7 +15,9 @@ import math
 import numpy as np
 
 
-def check_calibration(K: np.ndarray, dist: np.ndarray | None, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+def check_calibration(
+    K: np.ndarray, dist: np.ndarray | None, size: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
     """Validate and normalise (K (3, 3), dist (8,) float64 zero-padded, (width, height)); a
     ValueError names what is wrong."""
     K = np.asarray(K, dtype=float)

@@ -330,7 +330,8 @@ class CameraRenderer:
         rect = layer.rect_of((w_far > 0.0) & ~gone) if Lf > Lg else None
         if rect is not None:
             x0, y0, x1, y1 = rect
-            far_img = cv2.remap(g_levels[Lf][0], layer.upsample(coords(Lf, gone), rect), None, cv2.INTER_LINEAR, **border)
+            fmap = layer.upsample(coords(Lf, gone), rect)
+            far_img = cv2.remap(g_levels[Lf][0], fmap, None, cv2.INTER_LINEAR, **border)
             wf = layer.upsample(w_far.astype(np.float32), rect)
             sub = gimg[y0:y1, x0:x1]
             np.copyto(sub, cv2.blendLinear(sub, far_img, 1.0 - wf, wf))
@@ -395,7 +396,8 @@ class CameraRenderer:
         x0, y0, x1, y1 = rect
         info.ugv_rect = rect
         fp_u = float(np.median(fp[inside]))
-        Lu = int(np.clip(round(math.log2(max(fp_u / ugv.m_per_px, 1e-6)) + self.cfg.optics.mip_bias), 0, len(ugv.levels) - 1))
+        Lu = round(math.log2(max(fp_u / ugv.m_per_px, 1e-6)) + self.cfg.optics.mip_bias)
+        Lu = int(np.clip(Lu, 0, len(ugv.levels) - 1))
         info.ugv_level = Lu
         cy_, sy_ = math.cos(world.yaw_N_rad), math.sin(world.yaw_N_rad)
         px, py = world.p_N_in_W[0], world.p_N_in_W[1]
@@ -405,7 +407,9 @@ class CameraRenderer:
         S = np.diag([1 / 2**Lu, 1 / 2**Lu, 1.0])
         H = S @ T0 @ A_NW @ plane_homography(world.R_W_C, c)
         umap = cv2.perspectiveTransform(self._rays[y0:y1, x0:x1], H)
-        tex = cv2.remap(ugv.levels[Lu], umap, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0))
+        tex = cv2.remap(
+            ugv.levels[Lu], umap, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0)
+        )
         tex = self._blur(tex, streak)
         value, alpha = cv2.split(tex)
         sub = self._frame[y0:y1, x0:x1]

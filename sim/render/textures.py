@@ -265,7 +265,9 @@ def ground_pyramid(
     mosaic of n x n copies (n >= 2, as many as cover +- reach_m, at most max_px per side): with
     the camera's nadir placed in the middle, a remap stays inside the texture (OpenCV's remap is
     ~5x slower on coordinates it has to wrap). Returns ((mosaic, n), ...); cached."""
-    return _ground_pyramid_cached(ground.model_dump_json(), clutter.model_dump_json(), int(seed), float(reach_m), int(max_px))
+    return _ground_pyramid_cached(
+        ground.model_dump_json(), clutter.model_dump_json(), int(seed), float(reach_m), int(max_px)
+    )
 
 
 # ---------------------------------------------------------------------------- the UGV

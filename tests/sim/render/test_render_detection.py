@@ -46,8 +46,9 @@ def test_the_detector_finds_the_tags_from_1_to_5_m(calib, tags, range_m, elevati
     Rz = np.array([[math.cos(roll), -math.sin(roll), 0], [math.sin(roll), math.cos(roll), 0], [0, 0, 1]])
     R = look_at(c, p_N + [0.1, -0.05, 0.0]) @ Rz
     # flying at 3 m/s, turning at 0.3 rad/s, the UGV at 2.5 m/s: a few px of blur
+    v_N = np.array([2.5 * math.cos(yaw), 2.5 * math.sin(yaw), 0])
     world = RenderWorld(t_s=1.0, R_W_C=R, p_C_in_W=c, p_N_in_W=p_N, yaw_N_rad=yaw, v_C_in_W=np.array([3.0, 0.0, 0.0]),
-                        omega_C_in_C=np.array([0.3, -0.2, 0.1]), v_N_in_W=np.array([2.5 * math.cos(yaw), 2.5 * math.sin(yaw), 0]))
+                        omega_C_in_C=np.array([0.3, -0.2, 0.1]), v_N_in_W=v_N)
     img = r.render(world)
     assert math.hypot(*r.last_info.ground_streak_px) > 0.5
     corners, ids, _ = _detector().detectMarkers(img)

@@ -81,7 +81,8 @@ def test_noise_statistics_as_configured(calib, flat_cfg):
     K, dist, size = calib
     noise = flat_cfg.noise.model_copy(update={"read_sigma_dn": 2.0, "shot_dn": 0.1})
     for gain, mean in ((1.0, 100.0), (2.0, 200.0)):
-        cfg = flat_cfg.model_copy(update={"noise": noise, "exposure": flat_cfg.exposure.model_copy(update={"gain": gain})})
+        exposure = flat_cfg.exposure.model_copy(update={"gain": gain})
+        cfg = flat_cfg.model_copy(update={"noise": noise, "exposure": exposure})
         r = CameraRenderer(K, dist, size, cfg, np.random.default_rng(1))
         a = r.render(_nadir()).astype(float)
         b = r.render(_nadir()).astype(float)
@@ -117,7 +118,9 @@ def test_exposure_gain_scales_brightness(calib, flat_cfg):
 
 
 def test_exposure_process_statistics():
-    cfg = RenderConfig().exposure.model_copy(update={"drift_sigma": 0.1, "drift_time_constant_s": 2.0, "step_rate_hz": 0.0})
+    cfg = RenderConfig().exposure.model_copy(
+        update={"drift_sigma": 0.1, "drift_time_constant_s": 2.0, "step_rate_hz": 0.0}
+    )
     p = ExposureProcess(cfg, np.random.default_rng(0))
     dt = 1 / 30
     g = np.log([p.gain_at(k * dt) for k in range(18000)])
