@@ -101,3 +101,43 @@ def R_C_B(gimbal_angle: float) -> np.ndarray:
 def tilt_angle(q_N_B: np.ndarray) -> float:
     """Angle (rad) between z_B and z_N for a wxyz quaternion."""
     return float(np.arccos(np.clip(1.0 - 2.0 * (q_N_B[1] ** 2 + q_N_B[2] ** 2), -1.0, 1.0)))
+
+
+def so3_exp(rotvec: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) of a rotation vector (3,) in rad (Rodrigues); exact at any angle."""
+    w = np.asarray(rotvec, dtype=float)
+    a = float(np.sqrt(w @ w))
+    K = skew(w)
+    if a < 1e-8:  # second-order series: error below 1e-24
+        return np.eye(3) + K + 0.5 * (K @ K)
+    return np.eye(3) + (np.sin(a) / a) * K + ((1.0 - np.cos(a)) / (a * a)) * (K @ K)
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (3,) in rad, |w| <= pi, of a rotation matrix (3, 3): so3_exp(so3_log(R)) == R."""
+    R = np.asarray(R, dtype=float)
+    c = float(np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0))
+    a = float(np.arccos(c))
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if a < 1e-6:  # sin(a)/a -> 1
+        return 0.5 * v
+    if a < np.pi - 1e-4:
+        return (0.5 * a / np.sin(a)) * v
+    # near pi: axis from the symmetric part, sign from the (small) antisymmetric part
+    B = 0.5 * (R + np.eye(3))
+    i = int(np.argmax(np.diag(B)))
+    axis = B[:, i] / np.sqrt(max(B[i, i], 1e-300))
+    if axis @ v < 0.0:
+        axis = -axis
+    return a * axis / np.linalg.norm(axis)
+
+
+def quat_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
+    """Unit quaternion wxyz of a rotation vector (3,) in rad: quat_to_rot(q) == so3_exp(rotvec)."""
+    w = np.asarray(rotvec, dtype=float)
+    a = float(np.sqrt(w @ w))
+    if a < 1e-8:
+        q = np.array([1.0, 0.5 * w[0], 0.5 * w[1], 0.5 * w[2]])
+        return q / np.linalg.norm(q)
+    s = np.sin(0.5 * a) / a
+    return np.array([np.cos(0.5 * a), s * w[0], s * w[1], s * w[2]])
