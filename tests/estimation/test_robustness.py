@@ -109,19 +109,22 @@ def test_garbage_is_rejected_counted_and_never_non_finite(warm, harness):
     assert not est.update_gimbal(T_WARM, float("nan"))
     assert not est.update_gimbal(float("inf"), 0.1)
     assert not est.update_gimbal(T_WARM, 10.0)
+    assert not est.update_gimbal("now", 0.1) and not est.update_attitude(None, "up")
     e1 = est.estimate()
     assert same(e0, e1)
     c = e1.counters
     assert c.tag_invalid == e0.counters.tag_invalid + len(bad)
-    assert c.attitude_invalid == e0.counters.attitude_invalid + 4 and c.gimbal_invalid == e0.counters.gimbal_invalid + 3
+    assert c.attitude_invalid == e0.counters.attitude_invalid + 5 and c.gimbal_invalid == e0.counters.gimbal_invalid + 4
     # garbage inputs to predict: counted, the last valid ones held
     u = np.array([9.81, 0.0, 0.0, 0.0, 0.0])
     est.predict(T_WARM + 0.01, np.full(5, np.nan), np.zeros(6))
     est.predict(T_WARM + 0.02, u, np.array([np.inf] * 6))
     est.predict(T_WARM + 0.03, np.zeros(3), np.zeros(6))
     est.predict(float("nan"), u, np.zeros(6))
+    est.predict(T_WARM, u, np.zeros(6))  # the clock went back
+    est.predict("soon", "hover", None)
     e2 = est.estimate()
-    assert e2.counters.invalid_inputs == e0.counters.invalid_inputs + 4
+    assert e2.counters.invalid_inputs == e0.counters.invalid_inputs + 7
     assert np.all(np.isfinite(e2.x)) and np.all(np.isfinite(e2.P)) and e2.valid
     assert e2.stamp_s == pytest.approx(T_WARM + 0.03)
     assert not e2.x.flags.writeable  # the output cannot be changed behind the filter's back
@@ -200,3 +203,37 @@ def test_predict_gap_and_reset(warm):
     est.reset()
     e = est.estimate()
     assert e.status is EstimatorStatus.INITIALISING and e.counters.resets == 0 and e.counters.tag_accepted == 0
+
+
+def test_a_stream_with_garbage_stays_finite_and_on_track(feeder):
+    """A fifth of the poses corrupted in assorted ways, some predicts with NaN inputs: every
+    estimate stays finite (the harness checks each cycle) and the filter stays on the truth."""
+    from common.rotations import so3_exp
+
+    rng = np.random.default_rng(9)
+    kinds = []
+
+    def hook(t, pose):
+        if rng.random() > 0.2:
+            return pose
+        k = int(rng.integers(6))
+        kinds.append(k)
+        if k == 0:
+            return replace(pose, p_N_in_C=np.array([np.nan, 1.0, 2.0]))
+        if k == 1:
+            return replace(pose, p_N_in_C=np.array([1e6, -1e6, 1e6]))
+        if k == 2:
+            return replace(pose, R_C_N=so3_exp(rng.normal(0, 2.0, 3)) @ pose.R_C_N)
+        if k == 3:
+            return replace(pose, cov=pose.cov * 1e-30)
+        if k == 4:
+            return replace(pose, cov=pose.cov * 1e30)
+        return replace(pose, stamp_s=pose.stamp_s - 5.0)
+
+    bad = tuple(np.round(np.arange(0.5, 6.0, 0.37), 2))
+    log = feeder(seed=4, t_end=6.0, pose_hook=hook, bad_inputs=bad)
+    c = log.counters
+    assert c.tag_invalid >= 1 and c.too_old >= 1 and c.tag_gated >= 1 and c.invalid_inputs == len(bad)
+    assert c.resets == 0
+    m = log.t > 2.0
+    assert np.sqrt(np.mean(log.pos_err()[m] ** 2)) < 0.05

@@ -27,6 +27,7 @@ from common.model import ActivePerceptionModel, ModelParams, target_in_camera_np
 from common.rotations import R_C_B, quat_from_yaw, quat_mul, quat_to_rot, so3_exp
 from uav_agent.estimation.config import EstimatorConfig, load_estimator_config
 from uav_agent.estimation.filter import RelativeStateEstimator
+from uav_agent.estimation.functions import euler_velocity_jump
 from uav_agent.perception.types import BundlePose
 
 TAG_COV = np.diag([math.radians(1.0) ** 2] * 3 + [0.01 ** 2, 0.01 ** 2, 0.03 ** 2])
@@ -56,11 +57,17 @@ def _truth(params: ModelParams, n: int, dt: float) -> tuple[np.ndarray, np.ndarr
     u[:, 4] = 0.05 * np.cos(0.7 * t)  # gimbal back and forth
     psi = np.zeros((n, 6))
     psi[:, 5] = 0.3 * np.sin(0.5 * t)
-    x0 = np.zeros(13)
-    x0[0:3] = [0.5, 0.0, 2.0]
-    x0[6] = 1.0
-    x0[12] = -0.2
-    return ActivePerceptionModel(params, dt).simulate(x0, u, psi), u, psi
+    F = ActivePerceptionModel(params, dt).F
+    xs = np.zeros((n + 1, 13))
+    xs[0, 0:3] = [0.5, 0.0, 2.0]
+    xs[0, 6] = 1.0
+    xs[0, 12] = -0.2
+    for k in range(n):
+        x = xs[k].copy()
+        if k:  # N's angular acceleration, which f_Psi omits: without it the "hover" spirals out in N
+            x[3:6] = euler_velocity_jump(x[0:3], x[3:6], psi[k, 3:6] - psi[k - 1, 3:6])[0]
+        xs[k + 1] = np.asarray(F(x, u[k], psi[k])).ravel()
+    return xs, u, psi
 
 
 def bench_estimator(n: int = 2000, *, cfg: EstimatorConfig | None = None, vehicle: VehicleConfig | None = None,

@@ -170,7 +170,7 @@ class RelativeStateEstimator:
         """Advance to t_s (s) holding u_cmd (5,) = [T m/s^2, Omega_B rad/s (3), theta_dot rad/s]
         and psi (6,) = [a_N m/s^2 (3), Omega_N rad/s (3)] since the previous predict.
         Non-finite or mis-shaped inputs are counted and the last valid ones held."""
-        t_s = float(t_s)
+        t_s = _as_float(t_s)
         u, psi = self._valid_inputs(u_cmd, psi)
         if not math.isfinite(t_s):
             self._counts["invalid_inputs"] += 1
@@ -181,6 +181,9 @@ class RelativeStateEstimator:
             return
         last = self._nodes[-1]
         if t_s <= last.t + 1e-9:  # no time passed: these inputs hold from now on
+            if t_s < last.t - 1e-9:  # the clock went back: ignored, counted
+                self._counts["invalid_inputs"] += 1
+                return
             last.u_cmd, last.psi = u, psi
             return
         if t_s - last.t > self.cfg.divergence.max_predict_gap_s:
@@ -217,7 +220,7 @@ class RelativeStateEstimator:
 
     def update_gimbal(self, stamp_s: float, angle_rad: float) -> bool:
         """Fuse the gimbal's angle feedback (rad) stamped stamp_s (s)."""
-        stamp_s, angle = float(stamp_s), float(angle_rad)
+        stamp_s, angle = _as_float(stamp_s), _as_float(angle_rad)
         if not (math.isfinite(stamp_s) and math.isfinite(angle) and abs(angle) <= math.pi):
             self._counts["gimbal_invalid"] += 1
             return False
@@ -228,14 +231,14 @@ class RelativeStateEstimator:
         """Fuse the autopilot's attitude q_W_B (4,) wxyz (roll and pitch only: W's yaw says nothing
         about N) and take its body rates omega_B (3,) rad/s in B as the predict's rates from
         stamp_s on (with ``attitude.use_measured_rates``)."""
-        stamp_s = float(stamp_s)
-        q = np.asarray(q_W_B, dtype=float).reshape(-1)
+        stamp_s = _as_float(stamp_s)
+        q = _as_vector(q_W_B)
         ok = math.isfinite(stamp_s) and q.shape == (4,) and bool(np.all(np.isfinite(q)))
         n = float(np.linalg.norm(q)) if ok else 0.0
         ok = ok and 0.5 < n < 2.0
         omega = None
         if ok and omega_B is not None:
-            w = np.asarray(omega_B, dtype=float).reshape(-1)
+            w = _as_vector(omega_B)
             if w.shape == (3,) and np.all(np.isfinite(w)) and np.all(np.abs(w) <= self.cfg.attitude.max_rate_rad_s):
                 omega = w.copy()
             else:
@@ -301,7 +304,7 @@ class RelativeStateEstimator:
             return None
         g = None
         if gimbal_angle_rad is not None:
-            g = float(gimbal_angle_rad)
+            g = _as_float(gimbal_angle_rad)
             if not (math.isfinite(g) and abs(g) <= math.pi):
                 return None
         return _Meas("tag", stamp, (R.copy(), p.copy(), cov, uv.copy() if np.all(np.isfinite(uv)) else None, g))
@@ -679,6 +682,22 @@ class RelativeStateEstimator:
         for node in self._nodes:
             node.meas = []
             node.s = node.P = node.s_pri = node.P_pri = None
+
+
+def _as_float(v) -> float:
+    """float(v), or NaN for anything that is not a number."""
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _as_vector(v) -> np.ndarray:
+    """A flat float array of v, or an empty one for anything that is not numeric."""
+    try:
+        return np.asarray(v, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return np.zeros(0)
 
 
 def _det3(R: np.ndarray) -> float:
