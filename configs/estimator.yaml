@@ -6,7 +6,7 @@ accel_bias: true              # 3 states, m/s^2 in N: drag and hover-thrust mism
 frame_angular_acceleration: true  # the -beta x p term f_Psi omits, as a velocity jump where Omega_N steps:
                               # a dropout while the UGV starts turning drifts 0.56 m without it, 0.19 m with
 delayed_update: linear        # linear: a late measurement's correction reaches the later nodes through
-                              # their stored Jacobians (~6x cheaper); refilter: re-propagate and re-fuse
+                              # their stored Jacobians (~2.5x cheaper); refilter: re-propagate and re-fuse
                               # them (exact EKF). Same accuracy here (tests/estimation: README.md)
 history_s: 0.3                # measurements stamped further back are rejected: camera latency is 30-80 ms
 max_future_s: 0.1             # stamps up to this far ahead of the last predict wait for it (async arrival)

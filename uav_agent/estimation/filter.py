@@ -6,7 +6,7 @@ its nominal state (propagated by the model's own RK4, ``common.model.rk4_step``)
 error [dp, dv, dphi, dtheta] (+3 acceleration-bias states) whose covariance is always well
 defined (no quaternion-norm direction, no image states that duplicate the pose). A UKF would
 need ~27 sigma-point propagations per step through the same RK4; an EKF with CasADi's exact
-Jacobians needs one (a predict costs ~15 us, see ``bench.py``).
+Jacobians needs one (~5 us of CasADi; a whole predict ~60 us, see README.md).
 
 Predict: ``predict(t_s, u, psi)`` advances from the last predict time to t_s holding the command
 u = [T (m/s^2), Omega_B (rad/s), theta_dot (rad/s)] and Psi = [a_N, Omega_N] (what the MPC used)
@@ -14,7 +14,9 @@ over that interval. With ``attitude.use_measured_rates`` the autopilot's measure
 replace the commanded ones (the plant's rate loop lags the command by ~40-50 ms; measured in
 the tests: see README.md). Process noise enters through the model's input Jacobians (thrust,
 body rates, gimbal rate, a_N, Omega_N); an optional bias b (m/s^2, in N) adds to the relative
-acceleration (it enters the model as a_N - b: hover-thrust mismatch and drag).
+acceleration (it enters the model as a_N - b: hover-thrust mismatch and drag). Where Psi's
+Omega_N steps, the velocity takes the jump -dOmega_N x p (``euler_velocity_jump``): the paper's
+-[beta]x p term, which f_Psi omits (``frame_angular_acceleration``).
 
 Updates (all at their capture time, on the caller's clock):
 * tag pose (``BundlePose``): used directly in C, h(x) = (R_C_N(x), p_N_in_C(x)) with
@@ -31,12 +33,16 @@ Updates (all at their capture time, on the caller's clock):
   bearing intact), behind its own gate, and counted (``uv_fallback``).
 
 Delays: a short history of nodes (time, prior and posterior state and covariance, the inputs held
-until the next node, the measurements applied there). A measurement stamped in the past gets a
-node at its stamp (or shares one within ``node_merge_s``); the filter updates there and
-re-propagates every later node, re-applying their measurements (already-decided ones without
-re-gating, so every counter counts a measurement once). This is exact EKF re-filtering and handles
-out-of-order arrival. Stamps older than ``history_s`` are rejected (``too_old``); stamps ahead of
-the last predict (up to ``max_future_s``) wait for the predict that reaches them.
+until the next node, the measurements fused there, and the Jacobians Phi of the propagation into
+the node and F_upd = prod (I - K H) of its updates). A measurement stamped in the past gets a node
+at its stamp (or shares one within ``node_merge_s``) and is fused there; its correction then
+reaches the later nodes either linearly through A = F_upd Phi (``delayed_update: linear``, the
+default: the later gains are held, ~2.5x cheaper) or by re-propagating them and re-fusing their
+measurements (``refilter``: exact EKF re-filtering). Already-decided measurements are never
+re-gated, so every counter counts a measurement once; out-of-order arrival works either way.
+Measured body rates that arrive late change the inputs of later nodes: those are re-filtered.
+Stamps older than ``history_s`` are rejected (``too_old``); stamps ahead of the last predict (up
+to ``max_future_s``) wait for the predict that reaches them.
 
 Divergence: a non-finite state, a per-axis sigma above the ``divergence`` bounds, too many tag
 poses gated in a row, or a gap between predicts longer than ``max_predict_gap_s`` resets the
