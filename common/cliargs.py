@@ -101,3 +101,46 @@ def host_port(text: str) -> tuple[str, int]:
     if not 1 <= p <= 65535:
         raise argparse.ArgumentTypeError(f"port must be in 1..65535, got {port!r}")
     return host, int(p)
+
+
+def key_chunk(text: str) -> str:
+    """A fleet or robot id: one Zenoh key chunk (letters, digits, '_' and '-')."""
+    from common.topics import check_id
+
+    try:
+        return check_id(text, "id")
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def zenoh_endpoint(text: str) -> str:
+    """A Zenoh endpoint ``proto/host:port`` (e.g. ``tls/127.0.0.1:7447``)."""
+    from common.security import parse_endpoint
+
+    try:
+        parse_endpoint(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
+
+
+def identity(text: str) -> str:
+    """A process identity ``role/id`` (``common.security.Identity``), returned as ``role/id``."""
+    from common.security import Identity
+
+    try:
+        return Identity.parse(text).cn
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def config_file(text: str) -> Path:
+    """A YAML config file as given, or under ``configs/`` (as ``common.config.resolve_config_path``)."""
+    from common.config import CONFIG_DIR
+
+    for p in (Path(text), CONFIG_DIR / text):
+        if p.exists():
+            if not p.is_file():
+                raise argparse.ArgumentTypeError(f"not a file: {text!r}")
+            return p
+    raise argparse.ArgumentTypeError(f"no such file: {text!r} (looked here and in configs/)")

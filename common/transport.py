@@ -33,8 +33,27 @@ from typing import Callable, Generic, Literal, TypeVar
 
 from pydantic import Field, model_validator
 
-from common.config import REPO_ROOT, StrictModel, resolve_config_path
-from common.messages import DecodeError, Message, bulk_data, decode_bulk, encode_bulk  # noqa: F401
+from common.config import REPO_ROOT, ConfigError, StrictModel, resolve_config_path, with_overrides
+from common.health import MAX_COUNTER, InputHealth, StreamMonitor, SubscriptionPolicy
+from common.messages import (  # noqa: F401 - re-exported for nodes
+    DecodeError,
+    Message,
+    StampError,
+    StampWindow,
+    bulk_data,
+    decode_bulk,
+    encode_bulk,
+)
+from common.node import TransportError, one_line
+from common.security import (
+    SecurityConfig,
+    check_effective,
+    is_loopback_host,
+    is_wildcard_host,
+    parse_endpoint,
+    security_files,
+    tls_section,
+)
 from common.topics import QoS, Topic, check_id, liveliness_key
 
 log = logging.getLogger(__name__)
@@ -48,51 +67,57 @@ Clock = Callable[[], float]
 # --------------------------------------------------------------------------------------------
 
 
-class SubscriptionPolicy(StrictModel):
-    """When a subscription's data counts as alive and at rate."""
-
-    alive_periods: float = Field(5.0, gt=0.0, description="alive while age < alive_periods / rate_hz")
-    rate_tolerance: float = Field(0.1, gt=0.0, lt=1.0, description="at rate within +-this fraction of rate_hz")
-    rate_window_s: float = Field(1.0, gt=0.0, description="window of the average-rate measurement")
-    irregular_alive_s: float = Field(2.0, gt=0.0, description="alive timeout for topics with rate_hz 0")
-    log_interval_s: float = Field(5.0, gt=0.0, description="at most one decode-error log line per interval")
-
-
 class ConnectRetry(StrictModel):
     """How often a peer retries an unreachable connect endpoint (ms)."""
 
-    period_init_ms: int = Field(100, gt=0)
-    period_max_ms: int = Field(1000, gt=0)
-    period_increase_factor: float = Field(2.0, ge=1.0)
+    period_init_ms: int = Field(100, gt=0, le=600_000)
+    period_max_ms: int = Field(1000, gt=0, le=600_000)
+    period_increase_factor: float = Field(2.0, ge=1.0, le=100.0)
 
 
 class TransportConfig(StrictModel):
     """Zenoh session of an agent (or a simulator node).
 
     mode 'peer': listen on ``listen`` endpoints and connect to ``connect`` endpoints
-    (``tcp/<ip>:<port>``); 'client': connect to the zenohd router(s) in ``connect``.
+    (``tls/<host>:<port>``); 'client': connect to the zenohd router(s) in ``connect``.
     ``zenoh_config_file``: a Zenoh json5 file (``deploy/zenoh/``) loaded first; the fields here
     override it. Relative paths are taken from the working directory, then the repo root.
+    ``security``: TLS with mutual authentication and access control (``common.security``), on by
+    default; off only when every endpoint is on loopback. Listeners bind the addresses named
+    (loopback by default); a wildcard address (0.0.0.0, [::]) needs ``listen_all_interfaces``.
+    Multicast scouting is always off: nothing is discovered that is not listed. The effective
+    configuration (file + fields) is checked when the session opens (``zenoh_config``).
     """
 
     fleet: str = Field("default", description="namespace: copa/<fleet>/...")
     mode: Literal["peer", "client"] = "peer"
-    listen: list[str] = Field(default_factory=list)
-    connect: list[str] = Field(default_factory=list)
+    listen: list[str] = Field(default_factory=list, max_length=64)
+    connect: list[str] = Field(default_factory=list, max_length=64)
+    listen_all_interfaces: bool = False
     multicast_scouting: bool = False
     gossip_scouting: bool = True
     zenoh_config_file: str | None = None
     connect_retry: ConnectRetry = ConnectRetry()
     subscription: SubscriptionPolicy = SubscriptionPolicy()
+    security: SecurityConfig = SecurityConfig()
 
     @model_validator(mode="after")
     def _check(self) -> "TransportConfig":
         check_id(self.fleet, "fleet")
         if self.mode == "client" and not self.connect and self.zenoh_config_file is None:
             raise ValueError("client mode needs the router endpoint(s) in 'connect'")
-        for ep in (*self.listen, *self.connect):
-            if "/" not in ep:
-                raise ValueError(f"endpoint {ep!r} must look like tcp/<ip>:<port>")
+        if self.multicast_scouting:
+            raise ValueError("multicast_scouting: must be false (explicit endpoints only; nothing is discovered)")
+        for what, eps in (("listen", self.listen), ("connect", self.connect)):
+            for ep in eps:
+                proto, host, _ = parse_endpoint(ep)  # ValueError names the endpoint
+                if self.security.enabled and proto != "tls":
+                    raise ValueError(f"{what} endpoint {ep!r}: with security on, endpoints are tls/<host>:<port>")
+                if what == "listen" and is_wildcard_host(host) and not self.listen_all_interfaces:
+                    raise ValueError(f"listen endpoint {ep!r} binds every interface: name an address "
+                                     "or set listen_all_interfaces: true")
+                if not self.security.enabled and not is_loopback_host(host):
+                    raise ValueError(f"{what} endpoint {ep!r}: security.enabled false is allowed only on loopback")
         return self
 
 
@@ -101,30 +126,21 @@ class TransportConfig(StrictModel):
 # --------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class SubscriptionHealth:
-    """A snapshot of a subscription's health. age_s: since the last good message (s, inf if
-    none); rate_hz: measured average rate (Hz)."""
-
-    alive: bool
-    at_rate: bool
-    sender_valid: bool
-    seq_ok: bool
-    age_s: float
-    rate_hz: float
-
-    @property
-    def valid(self) -> bool:
-        return self.alive and self.at_rate and self.sender_valid and self.seq_ok
+SubscriptionHealth = InputHealth
+"""A subscription's health snapshot (``common.health.InputHealth``)."""
 
 
 class Subscription(Generic[M]):
     """Receives one topic of one key expression. Thread-safe: payloads arrive on transport
     threads, the node reads from its own.
 
-    queue_size > 0 keeps the last ``queue_size`` messages for ``drain()`` (for consumers that
-    need every sample, e.g. encoder ticks); ``on_message(msg)`` is called on the transport thread
-    for each good message (keep it short; exceptions in it are logged, not raised).
+    Each payload is decoded with the receiver's stamp window (``wall_clock`` now, the policy's
+    ``max_stamp_future_s`` / ``max_stamp_age_s``; ``wall_clock=None``: no stamp check, for
+    unit tests replaying simulated time). Rejections are counted (``decode_errors``,
+    ``stamp_errors``) and logged at most once per ``log_interval_s``; a rejected message never
+    replaces ``latest``. queue_size > 0 keeps the last ``queue_size`` messages for ``drain()``
+    (for consumers that need every sample, e.g. encoder ticks); ``on_message(msg)`` is called on
+    the transport thread for each good message (keep it short; exceptions in it are logged).
     """
 
     def __init__(
@@ -136,27 +152,25 @@ class Subscription(Generic[M]):
         queue_size: int = 0,
         on_message: Callable[[M], None] | None = None,
         clock: Clock = time.monotonic,
+        wall_clock: Clock | None = time.time,
     ):
         self.topic = topic
         self.key = key
         self.policy = policy or SubscriptionPolicy()
         self._clock = clock
+        self._wall = wall_clock
         self._lock = threading.Lock()
         self._on_message = on_message
         self._queue: collections.deque[M] | None = collections.deque(maxlen=queue_size) if queue_size > 0 else None
-        rate = topic.rate_hz if topic.rate_hz > 0 else 1.0
-        self._recv_times: collections.deque[float] = collections.deque(
-            maxlen=max(8, int(rate * self.policy.rate_window_s * 2) + 8)
-        )
+        self.monitor = StreamMonitor(topic.rate_hz, self.policy, clock)
         self.latest: M | None = None
         self.recv_time_s: float | None = None  # monotonic receive time of ``latest``
-        self.first_recv_time_s: float | None = None
         self.count = 0  # good messages
-        self.decode_errors = 0
-        self.seq_errors = 0  # sequence numbers that did not rise
+        self.decode_errors = 0  # payloads that are not a valid message
+        self.stamp_errors = 0  # valid messages stamped outside the receiver's window
+        self.seq_errors = 0  # sequence numbers that did not rise (or jumped beyond max_seq_jump)
         self.seq_gaps = 0  # messages missing between rising sequence numbers
         self.last_error: str | None = None
-        self._seq_ok = True
         self._last_log_s = -float("inf")
         self._errors_since_log = 0
         self._closed = False
@@ -164,16 +178,25 @@ class Subscription(Generic[M]):
 
     # ---------------------------------------------------------------- receiving
 
+    def _window(self) -> StampWindow | None:
+        if self._wall is None:
+            return None
+        p = self.policy
+        return StampWindow(self._wall(), p.max_stamp_future_s, p.max_stamp_age_s)
+
     def _decode(self, payload: bytes) -> M:
         if self.topic.bulk:
-            return decode_bulk(self.topic.msg_type, payload)[0]  # type: ignore[return-value]
-        return self.topic.msg_type.decode(payload)  # type: ignore[return-value]
+            return decode_bulk(self.topic.msg_type, payload, self._window())[0]  # type: ignore[return-value]
+        return self.topic.msg_type.decode(payload, self._window())  # type: ignore[return-value]
 
     def deliver(self, payload: bytes, recv_time_s: float | None = None) -> bool:
         """Handle one payload (called by the transport). Returns False if it was rejected."""
         now = self._clock() if recv_time_s is None else recv_time_s
         try:
             msg = self._decode(payload)
+        except StampError as err:
+            self._count_error(str(err), now, stamp=True)
+            return False
         except DecodeError as err:
             self._count_error(str(err), now)
             return False
@@ -181,21 +204,20 @@ class Subscription(Generic[M]):
             if self._closed:
                 return False
             prev = self.latest
+            seq_ok = True
             if prev is not None:
-                if msg.seq <= prev.seq:
-                    self.seq_errors += 1
-                    self._seq_ok = False
+                jump = msg.seq - prev.seq
+                if jump <= 0 or jump > self.policy.max_seq_jump:
+                    self.seq_errors += 1  # a restarted sender, a duplicate or a forged number
+                    seq_ok = False
                 else:
-                    self.seq_gaps += msg.seq - prev.seq - 1
-                    self._seq_ok = True
+                    self.seq_gaps += jump - 1
             self.latest = msg
             self.recv_time_s = now
-            if self.first_recv_time_s is None:
-                self.first_recv_time_s = now
-            self._recv_times.append(now)
             self.count += 1
             if self._queue is not None:
                 self._queue.append(msg)
+        self.monitor.record(now, sender_valid=bool(msg.valid), seq_ok=seq_ok)
         if self._on_message is not None:
             try:
                 self._on_message(msg)
@@ -203,16 +225,20 @@ class Subscription(Generic[M]):
                 log.exception("on_message callback of %s failed", self.key)
         return True
 
-    def _count_error(self, text: str, now: float) -> None:
+    def _count_error(self, text: str, now: float, stamp: bool = False) -> None:
         with self._lock:
-            self.decode_errors += 1
+            if stamp:
+                self.stamp_errors += 1
+            else:
+                self.decode_errors += 1
             self.last_error = text
             self._errors_since_log += 1
             due = now - self._last_log_s >= self.policy.log_interval_s
             if due:
                 n, self._errors_since_log, self._last_log_s = self._errors_since_log, 0, now
+            total = self.decode_errors + self.stamp_errors
         if due:
-            log.warning("%s: rejected %d malformed payload(s), %d in total; last: %s", self.key, n, self.decode_errors, text)
+            log.warning("%s: rejected %d payload(s), %d in total; last: %s", self.key, n, total, text)
 
     # ---------------------------------------------------------------- reading
 
@@ -225,44 +251,20 @@ class Subscription(Generic[M]):
             self._queue.clear()
         return out
 
+    @property
+    def first_recv_time_s(self) -> float | None:
+        return self.monitor.first_recv_time_s
+
     def age_s(self, now: float | None = None) -> float:
         """Seconds since the latest good message (monotonic clock); inf if none yet."""
-        with self._lock:
-            t = self.recv_time_s
-        if t is None:
-            return float("inf")
-        return (self._clock() if now is None else now) - t
+        return self.monitor.age_s(now)
 
     def rate_hz(self, now: float | None = None) -> float:
         """Average receive rate (Hz) over the last ``rate_window_s`` (or since the first message)."""
-        now = self._clock() if now is None else now
-        with self._lock:
-            if self.first_recv_time_s is None:
-                return 0.0
-            span = min(self.policy.rate_window_s, now - self.first_recv_time_s)
-            if span <= 0.0:
-                return 0.0
-            lo = now - span
-            n = sum(1 for t in self._recv_times if lo < t <= now)
-        return n / span
+        return self.monitor.rate_hz(now)
 
-    def health(self, now: float | None = None) -> SubscriptionHealth:
-        now = self._clock() if now is None else now
-        age = self.age_s(now)
-        rate = self.rate_hz(now)
-        p, nominal = self.policy, self.topic.rate_hz
-        if nominal > 0:
-            alive = age < p.alive_periods / nominal
-            with self._lock:
-                warm = self.first_recv_time_s is not None and now - self.first_recv_time_s >= p.rate_window_s
-            at_rate = warm and abs(rate - nominal) <= p.rate_tolerance * nominal
-        else:
-            alive = age < p.irregular_alive_s
-            at_rate = alive
-        with self._lock:
-            sender_valid = self.latest is not None and bool(self.latest.valid)
-            seq_ok = self._seq_ok
-        return SubscriptionHealth(alive, at_rate, sender_valid, seq_ok, age, rate)
+    def health(self, now: float | None = None) -> InputHealth:
+        return self.monitor.health(now)
 
     def alive(self, now: float | None = None) -> bool:
         return self.health(now).alive
@@ -279,8 +281,9 @@ class Subscription(Generic[M]):
             return {
                 "received": self.count,
                 "decode_errors": self.decode_errors,
+                "stamp_errors": self.stamp_errors,
                 "seq_errors": self.seq_errors,
-                "seq_gaps": self.seq_gaps,
+                "seq_gaps": min(self.seq_gaps, MAX_COUNTER),
             }
 
     def close(self) -> None:
@@ -304,12 +307,13 @@ class Publisher(ABC):
         self.key = key
         self.seq = 0  # next sequence number
         self.published = 0
+        self.wall_clock: Clock = time.time  # stamps sent_s; the transport sets its own
 
     def _stamp(self, msg: Message) -> None:
         if not isinstance(msg, self.topic.msg_type):
             raise TypeError(f"{self.key} carries {self.topic.msg_type.__name__}, got {type(msg).__name__}")
         msg.seq = self.seq
-        msg.sent_s = time.time()
+        msg.sent_s = self.wall_clock()
         self.seq += 1
 
     def put(self, msg: Message) -> None:
@@ -333,13 +337,17 @@ class Publisher(ABC):
     def has_subscribers(self) -> bool:
         """Whether a subscriber (in any connected process) currently matches this key."""
 
-    def wait_for_subscribers(self, timeout_s: float, poll_s: float = 0.01) -> bool:
-        """Block until ``has_subscribers()`` or ``timeout_s`` (s) passes; returns the former."""
+    def wait_for_subscribers(self, timeout_s: float, poll_s: float = 0.01,
+                             stop: threading.Event | None = None) -> bool:
+        """Block until ``has_subscribers()``, ``timeout_s`` (s) passes or ``stop`` is set (checked
+        every ``poll_s``, so a signal ends the wait at once); returns ``has_subscribers()``."""
+        stop = stop if stop is not None else threading.Event()
         deadline = time.monotonic() + timeout_s
         while not self.has_subscribers():
-            if time.monotonic() >= deadline:
+            left = deadline - time.monotonic()
+            if left <= 0 or stop.is_set():
                 return False
-            time.sleep(poll_s)
+            stop.wait(min(poll_s, left))
         return True
 
     def close(self) -> None:  # noqa: B027 - optional
@@ -397,14 +405,18 @@ class LivelinessToken:
 class Transport(ABC):
     """Publish/subscribe for one fleet. Keys come from ``common.topics``."""
 
-    def __init__(self, fleet: str, policy: SubscriptionPolicy | None = None, clock: Clock = time.monotonic):
+    def __init__(self, fleet: str, policy: SubscriptionPolicy | None = None, clock: Clock = time.monotonic,
+                 wall_clock: Clock | None = time.time):
         self.fleet = check_id(fleet, "fleet")
         self.policy = policy or SubscriptionPolicy()
         self.clock = clock
+        self.wall_clock = wall_clock
         self._closables: list = []
 
     def publisher(self, topic: Topic, robot: str) -> Publisher:
         pub = self._publisher(topic, topic.key(self.fleet, robot), topic.qos)
+        if self.wall_clock is not None:
+            pub.wall_clock = self.wall_clock
         self._closables.append(pub)
         return pub
 
@@ -420,7 +432,8 @@ class Transport(ABC):
         """Subscribe to ``topic`` of robot ``robot`` ('*' for every robot of the fleet)."""
         key = topic.key_any_robot(self.fleet) if robot == "*" else topic.key(self.fleet, robot)
         sub: Subscription = Subscription(
-            topic, key, policy or self.policy, queue_size=queue_size, on_message=on_message, clock=self.clock
+            topic, key, policy or self.policy, queue_size=queue_size, on_message=on_message, clock=self.clock,
+            wall_clock=self.wall_clock,
         )
         sub._undeclare = self._subscribe_raw(key, sub.deliver)
         self._closables.append(sub)
@@ -569,11 +582,13 @@ class _InMemoryPublisher(Publisher):
 
 class InMemoryTransport(Transport):
     """For unit tests: transports built on one ``InMemoryBus`` see each other; ``clock`` (monotonic
-    seconds) is injectable so health can be tested without sleeping."""
+    seconds) is injectable so health can be tested without sleeping, and so is ``wall_clock``
+    (s, the receiver's clock for the stamp window; None: stamps unchecked, for tests that
+    publish simulated time)."""
 
     def __init__(self, bus: InMemoryBus | None = None, fleet: str = "test", policy: SubscriptionPolicy | None = None,
-                 clock: Clock = time.monotonic):
-        super().__init__(fleet, policy, clock)
+                 clock: Clock = time.monotonic, wall_clock: Clock | None = time.time):
+        super().__init__(fleet, policy, clock, wall_clock)
         self.bus = bus or InMemoryBus()
 
     def _publisher(self, topic, key, qos):
@@ -594,13 +609,23 @@ class InMemoryTransport(Transport):
 # --------------------------------------------------------------------------------------------
 
 
-def zenoh_config(cfg: TransportConfig):
-    """Build a ``zenoh.Config`` from a ``TransportConfig`` (file first, fields on top)."""
+_EFFECTIVE_KEYS = ("mode", "listen", "connect", "scouting", "transport", "access_control")
+
+
+def zenoh_config(cfg: TransportConfig, identity: tuple[str, str] | None = None):
+    """Build a ``zenoh.Config`` from a ``TransportConfig``: the json5 file first, the fields on
+    top, then the security section (TLS files of ``identity`` = (role, id), unless
+    ``cfg.security.identity`` names one; only tls links; the fleet's access control). The
+    effective result is checked (``common.security.check_effective``); every problem is a
+    ``ConfigError`` naming it."""
     import zenoh
 
     if cfg.zenoh_config_file:
         path = resolve_config_path(cfg.zenoh_config_file, base=REPO_ROOT, what="zenoh config file")
-        zc = zenoh.Config.from_file(str(path))
+        try:
+            zc = zenoh.Config.from_file(str(path))
+        except Exception as err:  # noqa: BLE001 - zenoh raises ZError
+            raise ConfigError(f"zenoh config file {path}: {one_line(err)}") from None
     else:
         zc = zenoh.Config()
     zc.insert_json5("mode", json.dumps(cfg.mode))
@@ -609,8 +634,16 @@ def zenoh_config(cfg: TransportConfig):
     if cfg.connect or not cfg.zenoh_config_file:
         zc.insert_json5("connect/endpoints", json.dumps(cfg.connect))
     zc.insert_json5("connect/retry", cfg.connect_retry.model_dump_json())
-    zc.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+    zc.insert_json5("scouting/multicast/enabled", "false")
     zc.insert_json5("scouting/gossip/enabled", json.dumps(cfg.gossip_scouting))
+    sec = cfg.security
+    if sec.enabled:
+        files = security_files(sec, identity)
+        zc.insert_json5("transport/link/protocols", json.dumps(["tls"]))
+        zc.insert_json5("transport/link/tls", json.dumps(tls_section(sec, files)))
+        zc.insert_json5("access_control", json.dumps(files.acl))
+    effective = {k: json.loads(zc.get_json(k)) for k in _EFFECTIVE_KEYS}
+    check_effective(effective, secure=sec.enabled, listen_all_interfaces=cfg.listen_all_interfaces)
     return zc
 
 
@@ -661,14 +694,22 @@ _ZENOH_PRIORITY = {
 class ZenohTransport(Transport):
     """A Zenoh session for one agent. Payload callbacks run on Zenoh's threads."""
 
-    def __init__(self, cfg: TransportConfig, clock: Clock = time.monotonic):
+    def __init__(self, cfg: TransportConfig, clock: Clock = time.monotonic, identity: tuple[str, str] | None = None):
+        """Open the session (``zenoh_config(cfg, identity)``): ConfigError for a bad or unsafe
+        configuration, ``common.node.TransportError`` when Zenoh cannot open it."""
         import zenoh
 
         super().__init__(cfg.fleet, cfg.subscription, clock)
         self.cfg = cfg
-        self.session = zenoh.open(zenoh_config(cfg))
+        zc = zenoh_config(cfg, identity)
+        try:
+            self.session = zenoh.open(zc)
+        except Exception as err:  # noqa: BLE001 - zenoh raises ZError
+            raise TransportError(f"cannot open the Zenoh session: {one_line(err)}") from None
         self._raw_pubs: dict[str, _ZenohPublisher] = {}
-        log.info("zenoh %s session %s: listen %s, connect %s", cfg.mode, self.session.zid(), cfg.listen, cfg.connect)
+        who = f", identity {cfg.security.identity or '/'.join(identity or ('?', '?'))}" if cfg.security.enabled else ""
+        log.info("zenoh %s session %s: listen %s, connect %s, %s%s", cfg.mode, self.session.zid(), cfg.listen,
+                 cfg.connect, "TLS+mTLS+ACL" if cfg.security.enabled else "INSECURE (loopback only)", who)
 
     def _publisher(self, topic, key, qos):
         if topic is None:  # put_raw: reuse one publisher per key
@@ -709,8 +750,9 @@ class ZenohTransport(Transport):
             self.session.close()
 
 
-def open_transport(cfg: TransportConfig) -> ZenohTransport:
-    return ZenohTransport(cfg)
+def open_transport(cfg: TransportConfig, identity: tuple[str, str] | None = None) -> ZenohTransport:
+    """A Zenoh session for a node whose identity is (role, id) (see ``ZenohTransport``)."""
+    return ZenohTransport(cfg, identity=identity)
 
 
 # --------------------------------------------------------------------------------------------
@@ -719,23 +761,42 @@ def open_transport(cfg: TransportConfig) -> ZenohTransport:
 
 
 def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Transport overrides shared by the ``copa`` subcommands that open a session."""
+    """Transport overrides shared by the ``copa`` subcommands that open a session (each value is
+    checked where it is parsed: a bad one ends in one line naming the option, exit code 2)."""
+    from common import cliargs
+
     g = parser.add_argument_group("transport (overrides the config file)")
-    g.add_argument("--fleet", help="fleet namespace (copa/<fleet>/...)")
-    g.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode")
-    g.add_argument("--listen", action="append", metavar="ENDPOINT", help="listen endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
-    g.add_argument("--connect", action="append", metavar="ENDPOINT", help="connect endpoint (repeatable)")
-    g.add_argument("--multicast", dest="multicast", action="store_true", default=None, help="enable multicast scouting")
-    g.add_argument("--no-multicast", dest="multicast", action="store_false", help="disable multicast scouting")
-    g.add_argument("--zenoh-config", metavar="JSON5", help="Zenoh json5 config file (deploy/zenoh/)")
+    g.add_argument("--fleet", type=cliargs.key_chunk, help="fleet namespace (copa/<fleet>/...; default: the config's)")
+    g.add_argument("--mode", choices=("peer", "client"), help="Zenoh mode (default: the config's)")
+    g.add_argument("--listen", action="append", type=cliargs.zenoh_endpoint, metavar="ENDPOINT",
+                   help="listen endpoint, e.g. tls/127.0.0.1:7447 (repeatable; default: the config's)")
+    g.add_argument("--connect", action="append", type=cliargs.zenoh_endpoint, metavar="ENDPOINT",
+                   help="connect endpoint, e.g. tls/192.168.10.2:7447 (repeatable; default: the config's)")
+    g.add_argument("--no-multicast", dest="multicast", action="store_false", default=None,
+                   help="multicast scouting off (always: the default, kept for scripts)")
+    g.add_argument("--zenoh-config", type=cliargs.existing_file, metavar="JSON5",
+                   help="Zenoh json5 config file loaded first (deploy/zenoh/; default: the config's)")
+    g.add_argument("--pki", type=cliargs.existing_dir, metavar="DIR",
+                   help="PKI directory of `copa deploy certs` (transport.security.pki_dir; default: the config's)")
+    g.add_argument("--identity", type=cliargs.identity, metavar="ROLE/ID",
+                   help="this process's identity, its certificate <role>-<id>.pem (default: the node's own)")
 
 
 def config_from_cli(args: argparse.Namespace, base: TransportConfig | None = None) -> TransportConfig:
-    """``base`` with the CLI overrides of ``add_cli_arguments`` applied (validated)."""
-    data = (base or TransportConfig()).model_dump()
+    """``base`` with the CLI overrides of ``add_cli_arguments`` applied, validated like the file
+    (``common.config.with_overrides``: ConfigError naming the field)."""
+    base = base or TransportConfig()
+    fields: dict = {}
     for name, field in (("fleet", "fleet"), ("mode", "mode"), ("listen", "listen"), ("connect", "connect"),
-                        ("multicast", "multicast_scouting"), ("zenoh_config", "zenoh_config_file")):
+                        ("zenoh_config", "zenoh_config_file")):
         value = getattr(args, name, None)
         if value is not None:
-            data[field] = value
-    return TransportConfig.model_validate(data)
+            fields[field] = str(value) if name == "zenoh_config" else value
+    sec = {}
+    if getattr(args, "pki", None) is not None:
+        sec["pki_dir"] = str(args.pki)
+    if getattr(args, "identity", None) is not None:
+        sec["identity"] = args.identity
+    if sec:
+        fields["security"] = {**base.security.model_dump(), **sec}
+    return with_overrides(base, "command line", **fields) if fields else base

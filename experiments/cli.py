@@ -14,6 +14,7 @@ COMMAND_MODULES = (
     "sim.cli",
     "ugv_agent.cli",
     "uav_agent.cli",
+    "common.deploy_cli",
 )
 # modules whose ``extend(subparsers)`` adds subcommands to parsers registered above
 EXTENSION_MODULES = ("experiments.predictor_cli",)

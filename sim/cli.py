@@ -9,16 +9,15 @@
 from __future__ import annotations
 
 import argparse
-import logging
-import sys
-import threading
 from typing import Callable
 
-from common.config import ConfigError
+from common import cliargs
+from common.node import LOG_LEVELS, ExitStatus, configure_logging, run_node
 from common.transport import add_cli_arguments, config_from_cli
 
-LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
-SIM_UGV_LISTEN = "tcp/127.0.0.1:7446"  # default listen endpoint of `copa sim ugv` (configs/ugv.yaml connects here)
+SIM_UGV_LISTEN = "tls/127.0.0.1:7446"  # default listen endpoint of `copa sim ugv` (configs/ugv.yaml connects here)
+SIM_IDENTITY = ("sim", "sim1")  # default identity of the simulator's nodes (certificate sim-sim1.pem)
+MAX_WAIT_SUBSCRIBER_S = 3600.0
 
 SimCommand = Callable[[argparse._SubParsersAction], None]
 
@@ -34,7 +33,7 @@ def register_nested(parser: argparse.ArgumentParser) -> argparse._SubParsersActi
     nested = parser.add_subparsers(dest="sim_command", metavar="SIM_COMMAND")
     for add in SIM_COMMANDS:
         add(nested)
-    parser.set_defaults(func=lambda _args: (parser.print_help(), 2)[1])
+    parser.set_defaults(func=lambda _args: (parser.print_help(), int(ExitStatus.CONFIG_ERROR))[1])
     return nested
 
 
@@ -53,58 +52,54 @@ def add_ugv(nested) -> None:
     p = nested.add_parser(
         "ugv", help="run the simulated UGV in real time, publishing its encoder ticks over Zenoh",
         description="Run the scenario's UGV in real time; publish wheel-encoder ticks on "
-        "copa/<fleet>/ugv/<id>/encoders and the truth on copa/<fleet>/sim/ugv/<id>/truth.",
+        "copa/<fleet>/ugv/<id>/encoders and the truth on copa/<fleet>/sim/ugv/<id>/truth "
+        "(identity sim/sim1 by default: --identity).",
     )
-    p.add_argument("--scenario", required=True, help="scenario YAML (e.g. scenarios/random.yaml)")
-    p.add_argument("--sim-config", default="sim.yaml", help="simulator YAML (default: configs/sim.yaml)")
-    p.add_argument("--vehicle", default="vehicle.yaml", help="vehicle YAML (default: configs/vehicle.yaml)")
-    p.add_argument("--robot-id", default="ugv1", help="UGV id (default ugv1)")
-    p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S wall-clock seconds")
-    p.add_argument("--wait-subscriber", type=float, default=0.0, metavar="S",
-                   help="hold simulated time at 0 until an encoder subscriber appears (at most S s)")
-    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    p.add_argument("--scenario", type=cliargs.config_file, required=True,
+                   help="scenario YAML, as given or under configs/ (e.g. scenarios/random.yaml)")
+    p.add_argument("--sim-config", type=cliargs.config_file, default="sim.yaml",
+                   help="simulator YAML (default: configs/sim.yaml)")
+    p.add_argument("--vehicle", type=cliargs.config_file, default="vehicle.yaml",
+                   help="vehicle YAML (default: configs/vehicle.yaml)")
+    p.add_argument("--robot-id", type=cliargs.key_chunk, default="ugv1", help="id of the simulated UGV (default ugv1)")
+    p.add_argument("--seed", type=cliargs.bounded(int, 0, 2**63 - 1, name="integer in [0, 2**63-1]"),
+                   help="override the scenario's seed (integer >= 0; default: the scenario's)")
+    p.add_argument("--duration", type=cliargs.positive_float, metavar="S",
+                   help="stop after S wall-clock seconds (default: when the scenario ends)")
+    p.add_argument("--wait-subscriber", type=cliargs.bounded(float, 0.0, MAX_WAIT_SUBSCRIBER_S,
+                                                             name=f"number in [0, {MAX_WAIT_SUBSCRIBER_S:g}]"),
+                   default=0.0, metavar="S",
+                   help="hold simulated time at 0 until an encoder subscriber appears, at most S s "
+                        "(default 0: start at once); SIGINT/SIGTERM end the wait at once")
+    p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="log level (default: INFO)")
     add_cli_arguments(p)
     p.set_defaults(func=run_ugv)
 
 
 def run_ugv(args: argparse.Namespace) -> int:
-    logging.basicConfig(level=args.log_level, format=LOG_FORMAT, stream=sys.stderr)
-    from common.config import load_vehicle
-    from common.transport import TransportConfig, ZenohTransport
-    from sim.config import load_sim_config
-    from sim.scenario import load_scenario
-    from sim.ugv_node import main
+    configure_logging(args.log_level)
 
-    try:
+    def body(stop) -> ExitStatus:
+        from common.config import load_vehicle, with_overrides
+        from common.transport import TransportConfig, open_transport
+        from sim.config import load_sim_config
+        from sim.scenario import load_scenario
+        from sim.ugv_node import main
+
         scenario = load_scenario(args.scenario)
         if args.seed is not None:
-            scenario = scenario.model_copy(update={"seed": args.seed})
+            scenario = with_overrides(scenario, "--seed", seed=args.seed)
         vehicle = load_vehicle(args.vehicle)
         sim_cfg = load_sim_config(args.sim_config)
         tcfg = config_from_cli(args, TransportConfig(listen=[SIM_UGV_LISTEN]))
-    except (ConfigError, ValueError) as err:
-        print(f"copa sim ugv: {err}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    _install_stop_handlers(stop)
-    try:
-        transport = ZenohTransport(tcfg)
-    except Exception as err:  # noqa: BLE001 - zenoh raises ZError
-        print(f"copa sim ugv: cannot open the Zenoh session: {err}", file=sys.stderr)
-        return 3
-    try:
-        return main(scenario, vehicle, sim_cfg, transport, args.robot_id, duration_s=args.duration, stop=stop,
-                    wait_subscriber_s=args.wait_subscriber)
-    finally:
-        transport.close()
+        transport = open_transport(tcfg, identity=SIM_IDENTITY)
+        try:
+            return main(scenario, vehicle, sim_cfg, transport, args.robot_id, duration_s=args.duration, stop=stop,
+                        wait_subscriber_s=args.wait_subscriber)
+        finally:
+            transport.close()
 
-
-def _install_stop_handlers(stop: threading.Event) -> None:
-    import signal
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda _s, _f: stop.set())
+    return run_node("copa sim ugv", body)
 
 
 SIM_COMMANDS: list[SimCommand] = [add_ugv]

@@ -1,10 +1,13 @@
 """Run ``copa sim ugv`` + ``copa ugv`` as separate processes on 127.0.0.1 (tests, benchmark).
 
-``LoopbackUGV`` picks free TCP ports at run time, starts the UGV agent (listening on one port,
-connecting to the simulator's) and the simulated UGV (listening on the other; it holds simulated
-time at 0 until the agent subscribes, so runs are deterministic in simulated time), and always
-stops both (SIGTERM, then SIGKILL after a bounded wait). Observers connect to ``endpoints``.
-Multicast scouting is off; only explicit loopback endpoints are used.
+``LoopbackUGV`` makes a fleet PKI in a temporary directory (``common.security.make_pki``: a CA,
+the identities ``ugv/<robot>``, ``sim/sim1``, ``observer/obs1`` and any ``extra_identities``, the
+fleet's access control), picks free TCP ports at run time, starts the UGV agent (listening on one
+port, connecting to the simulator's) and the simulated UGV (listening on the other; it holds
+simulated time at 0 until the agent subscribes, so runs are deterministic in simulated time), both
+with TLS, mutual authentication and access control on, and always stops both (SIGTERM, then
+SIGKILL after a bounded wait). Observers connect to ``endpoints`` with ``observer_config()`` (any
+identity of the PKI). Multicast scouting is off; only explicit loopback endpoints are used.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import uuid
 from pathlib import Path
 
 from common.config import REPO_ROOT
+from common.security import Identity, SecurityConfig, make_pki
 from common.transport import TransportConfig
 
 STOP_TIMEOUT_S = 5.0  # SIGTERM -> SIGKILL
@@ -34,8 +38,28 @@ def free_tcp_port() -> int:
         return s.getsockname()[1]
 
 
-def endpoint(port: int) -> str:
-    return f"tcp/{LOOPBACK}:{port}"
+def endpoint(port: int, proto: str = "tls") -> str:
+    """A loopback Zenoh endpoint (TLS by default: every COPA session is)."""
+    return f"{proto}/{LOOPBACK}:{port}"
+
+
+SIM_IDENTITY = Identity("sim", "sim1")
+OBSERVER_IDENTITY = Identity("observer", "obs1")
+
+
+def make_test_pki(pki_dir: str | Path, fleet: str, robot_id: str = "ugv1",
+                  extra: list[Identity] | tuple[Identity, ...] = ()) -> Path:
+    """A fleet PKI for a loopback run: ugv/<robot_id>, sim/sim1, observer/obs1 and ``extra``."""
+    make_pki(pki_dir, fleet, [Identity("ugv", robot_id), SIM_IDENTITY, OBSERVER_IDENTITY, *extra], days=2)
+    return Path(pki_dir)
+
+
+def secure_config(fleet: str, pki_dir: str | Path, identity: Identity | str, listen: list[str] | None = None,
+                  connect: list[str] | None = None) -> TransportConfig:
+    """TransportConfig of a test process with ``identity``'s certificate from ``pki_dir``."""
+    ident = identity if isinstance(identity, Identity) else Identity.parse(identity)
+    return TransportConfig(fleet=fleet, mode="peer", listen=listen or [], connect=connect or [],
+                           security=SecurityConfig(pki_dir=str(pki_dir), identity=ident.cn))
 
 
 def copa_command() -> list[str]:
@@ -59,6 +83,7 @@ class LoopbackUGV:
         robot_id: str = "ugv1",
         log_dir: str | Path | None = None,
         extra_sim_args: list[str] | None = None,
+        extra_identities: list[Identity] | tuple[Identity, ...] = (),
     ):
         self.scenario = str(scenario)
         self.agent_config = str(agent_config)
@@ -70,6 +95,7 @@ class LoopbackUGV:
         while self.agent_port == self.sim_port:
             self.agent_port = free_tcp_port()
         self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix="copa-loopback-"))
+        self.pki_dir = make_test_pki(self.log_dir / "pki", self.fleet, robot_id, extra_identities)
         self.extra_sim_args = extra_sim_args or []
         self.sim: subprocess.Popen | None = None
         self.agent: subprocess.Popen | None = None
@@ -79,10 +105,10 @@ class LoopbackUGV:
     def endpoints(self) -> list[str]:
         return [endpoint(self.sim_port), endpoint(self.agent_port)]
 
-    def observer_config(self) -> TransportConfig:
-        """Transport config of a third process connecting to both."""
-        return TransportConfig(fleet=self.fleet, mode="peer", listen=[], connect=self.endpoints,
-                               multicast_scouting=False)
+    def observer_config(self, identity: Identity | str = OBSERVER_IDENTITY) -> TransportConfig:
+        """Transport config of a third process connecting to both, as ``identity`` (one of the
+        PKI's: observer/obs1 by default; sim/sim1 may publish encoder ticks)."""
+        return secure_config(self.fleet, self.pki_dir, identity, connect=self.endpoints)
 
     def _spawn(self, name: str, args: list[str]) -> subprocess.Popen:
         out = open(self.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in stop()
@@ -94,14 +120,14 @@ class LoopbackUGV:
     def start_sim(self) -> None:
         self.sim = self._spawn("sim", [
             "sim", "ugv", "--scenario", self.scenario, "--robot-id", self.robot_id, "--fleet", self.fleet,
-            "--listen", endpoint(self.sim_port), "--no-multicast", "--duration", str(self.duration_s),
+            "--listen", endpoint(self.sim_port), "--pki", str(self.pki_dir), "--duration", str(self.duration_s),
             "--wait-subscriber", str(WAIT_SUBSCRIBER_S), *self.extra_sim_args,
         ])
 
     def start_agent(self) -> None:
         self.agent = self._spawn("agent", [
             "ugv", "--config", self.agent_config, "--robot-id", self.robot_id, "--fleet", self.fleet,
-            "--listen", endpoint(self.agent_port), "--connect", endpoint(self.sim_port), "--no-multicast",
+            "--listen", endpoint(self.agent_port), "--connect", endpoint(self.sim_port), "--pki", str(self.pki_dir),
             "--duration", str(self.duration_s),
         ])
 

@@ -26,6 +26,7 @@ from typing import Callable
 
 from common.config import VehicleConfig
 from common.messages import SimUGVTruth, WheelEncoderTicks
+from common.node import ExitStatus
 from common.rate import RateLoop
 from common.topics import topic
 from common.transport import Transport
@@ -101,10 +102,11 @@ class SimUGVNode:
         self.reads += 1
         return True
 
-    def wait_for_subscriber(self, timeout_s: float) -> bool:
-        """Hold simulated time at 0 until someone subscribes to the encoder ticks (bounded, s)."""
-        ok = self.ticks_pub.wait_for_subscribers(timeout_s)
-        if not ok:
+    def wait_for_subscriber(self, timeout_s: float, stop: threading.Event | None = None) -> bool:
+        """Hold simulated time at 0 until someone subscribes to the encoder ticks (at most
+        ``timeout_s`` s; ``stop`` ends the wait at once)."""
+        ok = self.ticks_pub.wait_for_subscribers(timeout_s, stop=stop)
+        if not ok and not (stop is not None and stop.is_set()):
             log.warning("no encoder subscriber after %.1f s: starting anyway", timeout_s)
         return ok
 
@@ -144,15 +146,20 @@ def main(
     duration_s: float | None = None,
     stop: threading.Event | None = None,
     wait_subscriber_s: float = 0.0,
-) -> int:
-    """Run one simulated UGV on an open transport (the caller closes it); returns 0.
+) -> ExitStatus:
+    """Run one simulated UGV on an open transport (the caller closes it); returns
+    ``ExitStatus.OK`` (scenario over, ``duration_s`` passed or ``stop`` set).
     wait_subscriber_s > 0: first wait (at most that long, s) for an encoder subscriber, so that
-    simulated time 0 is seen by the agent (deterministic runs)."""
+    simulated time 0 is seen by the agent (deterministic runs); ``stop`` ends that wait too."""
+    stop = stop if stop is not None else threading.Event()
     transport.declare_liveliness(ROLE, robot_id)
     node = SimUGVNode(scenario, vehicle, sim_cfg, transport, robot_id)
     if wait_subscriber_s > 0:
-        node.wait_for_subscriber(wait_subscriber_s)
+        node.wait_for_subscriber(wait_subscriber_s, stop=stop)
+        if stop.is_set():
+            log.info("sim ugv stopped while waiting for a subscriber")
+            return ExitStatus.OK
     log.info("sim ugv %s: scenario %s (%.0f s), encoders at %.0f Hz", robot_id, scenario.name,
              scenario.duration_s, 1.0 / node.read_period_s)
     node.run(stop=stop, duration_s=duration_s)
-    return 0
+    return ExitStatus.OK

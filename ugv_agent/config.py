@@ -12,6 +12,7 @@ from common.topics import check_id
 from common.transport import TransportConfig
 from ugv_agent.encoders import SerialEncoderConfig, SimEncoderConfig
 from ugv_agent.odometry import OdometryConfig
+from ugv_agent.plausibility import PlausibilityConfig
 
 EncoderSpec = Annotated[Union[SimEncoderConfig, SerialEncoderConfig], Field(discriminator="kind")]
 
@@ -23,16 +24,21 @@ class UGVAgentConfig(StrictModel):
     with the shared ``VehicleConfig`` (its ``ugv`` part gives wheel radius, track width and
     ticks per revolution), relative to this file's folder, then ``configs/``; publish_rate_hz:
     motion estimates per second; status_period_s: AgentStatus period (s); stale_after_s: the
-    estimate is flagged invalid when the newest reading is older than this (s).
+    estimate is flagged invalid when the newest reading is older than this (s);
+    min_encoder_rate_fraction: ... or when the encoder readings arrive slower than this fraction
+    of ``odometry.sample_rate_hz`` (over the input's rate window); plausibility: the encoder
+    checks against the vehicle's envelope (``ugv_agent.plausibility``).
     """
 
     robot_id: str = "ugv1"
     vehicle_config: str = "vehicle.yaml"
-    publish_rate_hz: float = Field(50.0, gt=0.0)
-    status_period_s: float = Field(1.0, gt=0.0)
-    stale_after_s: float = Field(0.1, gt=0.0)
+    publish_rate_hz: float = Field(50.0, gt=0.0, le=1000.0)
+    status_period_s: float = Field(1.0, gt=0.0, le=3600.0)
+    stale_after_s: float = Field(0.1, gt=0.0, le=10.0)
+    min_encoder_rate_fraction: float = Field(0.5, gt=0.0, le=1.0)
     encoder: EncoderSpec = SimEncoderConfig()
     odometry: OdometryConfig = OdometryConfig()
+    plausibility: PlausibilityConfig = PlausibilityConfig()
     transport: TransportConfig = TransportConfig()
 
     _source_dir: Path | None = PrivateAttr(None)

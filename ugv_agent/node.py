@@ -8,39 +8,40 @@ flagged invalid until the odometry is warm and whenever the newest reading is ol
 ``copa/<fleet>/ugv/<id>/status`` and logs one line with the same counters (including malformed
 encoder payloads, which are counted and dropped, never fatal).
 
-``main(cfg)`` wires it to Zenoh and the configured encoder driver, declares the liveliness token
-``copa/<fleet>/alive/ugv/<id>``, and runs until SIGINT/SIGTERM or ``duration_s``.
+Every reading passes ``ugv_agent.plausibility.EncoderGate`` first (stamp window, rising stamps,
+wheel speed and acceleration against the envelope, counter resets re-anchored); the estimate is
+also invalid while the encoder input is dead or far below its rate (``InputSet``). Counters:
+``encoder_*`` (the driver: readings, malformed, seq gaps ...), ``reading_*`` (the gate),
+``odometry_*``, ``published``, ``invalid_published``, ``overruns``.
+
+``main(cfg)`` wires it to Zenoh (TLS + access control from ``transport.security``, identity
+``ugv/<robot_id>``) and the configured encoder driver, declares the liveliness token
+``copa/<fleet>/alive/ugv/<id>``, and runs until SIGINT/SIGTERM or ``duration_s``
+(``common.node``: stop handlers, exit statuses, status reporting).
 """
 
 from __future__ import annotations
 
-import enum
 import logging
-import signal
 import threading
 import time
 from typing import Callable
 
 from common.config import UGVConfig
 from common.messages import AgentStatus, UGVMotionEstimate
+from common.node import DeviceError, ExitStatus, InputSet, StatusReporter, TransportError, install_stop_handlers  # noqa: F401
 from common.rate import RateLoop
 from common.topics import topic
-from common.transport import Transport, ZenohTransport
+from common.transport import Transport, open_transport
 from ugv_agent.config import UGVAgentConfig
 from ugv_agent.encoders import EncoderDriver, make_driver
 from ugv_agent.odometry import DiffDriveOdometry, MotionEstimate
+from ugv_agent.plausibility import EncoderGate
 
 log = logging.getLogger(__name__)
 
 ROLE = "ugv"
-
-
-class ExitStatus(enum.IntEnum):
-    """Why ``main`` returned (the process exit code)."""
-
-    OK = 0  # duration reached or stopped by a signal
-    CONFIG_ERROR = 2
-    TRANSPORT_ERROR = 3
+ENCODER_INPUT = "encoder"  # name of the encoder input in the InputSet (counters: encoder_<counter>)
 
 
 class UGVAgent:
@@ -59,25 +60,38 @@ class UGVAgent:
         self.cfg = cfg
         self.transport = transport
         self.driver = driver
+        self.inputs = InputSet({ENCODER_INPUT: driver})
+        self.gate = EncoderGate(ugv, cfg.plausibility, max_gap_s=cfg.odometry.max_gap_s)
         self.odometry = DiffDriveOdometry(ugv, cfg.odometry)
         self.motion_pub = transport.publisher(topic("ugv_motion"), cfg.robot_id)
-        self.status_pub = transport.publisher(topic("ugv_status"), cfg.robot_id)
+        self.status = StatusReporter(
+            f"{ROLE}/{cfg.robot_id}", transport.publisher(topic("ugv_status"), cfg.robot_id), cfg.status_period_s,
+            self.counters, notes=self.notes, loop_rate_hz=self._loop_rate, clock=wall_clock, logger=log,
+        )
         self._clock = wall_clock
-        self._t_start = wall_clock()
-        self._next_status = self._t_start + cfg.status_period_s
         self.loop: RateLoop | None = None
         self.estimate: MotionEstimate | None = None
         self.invalid_published = 0
+        self.gate_resets = 0
 
     def step(self) -> None:
-        """Fold in new readings, publish the latest estimate; the status when it is due."""
-        for reading in self.driver.poll():
-            self.estimate = self.odometry.update(reading)
+        """Fold in new plausible readings, publish the latest estimate; the status when it is due."""
         now = self._clock()
+        for reading in self.driver.poll():
+            result = self.gate.check(reading, now)
+            if result.reset:
+                self.odometry.reset()
+                self.gate_resets += 1
+            for r in result.readings:
+                self.estimate = self.odometry.update(r)
         self.motion_pub.put(self._message(now))
-        if now >= self._next_status:
-            self._next_status = max(self._next_status + self.cfg.status_period_s, now)
-            self.publish_status(now)
+        self.status.maybe_publish(now)
+
+    def _input_ok(self) -> bool:
+        """The encoder input is alive and, once its rate is measurable, not far below nominal."""
+        h = self.inputs.health()[ENCODER_INPUT]
+        nominal = self.cfg.odometry.sample_rate_hz
+        return h.alive and (not h.warm or h.rate_hz >= self.cfg.min_encoder_rate_fraction * nominal)
 
     def _message(self, now: float) -> UGVMotionEstimate:
         e = self.estimate
@@ -85,7 +99,8 @@ class UGVAgent:
             msg = UGVMotionEstimate(stamp_s=now, v_x=0.0, a_x=0.0, omega_z=0.0, valid=False,
                                     v_x_valid=False, a_x_valid=False, omega_z_valid=False)
         else:
-            fresh = now - e.stamp_s <= self.cfg.stale_after_s
+            age = now - e.stamp_s
+            fresh = -self.cfg.plausibility.max_stamp_future_s <= age <= self.cfg.stale_after_s and self._input_ok()
             msg = UGVMotionEstimate(
                 stamp_s=e.stamp_s, v_x=e.v_x, a_x=e.a_x, omega_z=e.omega_z,
                 v_x_valid=e.v_x_valid and fresh, a_x_valid=e.a_x_valid and fresh,
@@ -96,58 +111,42 @@ class UGVAgent:
         return msg
 
     def counters(self) -> dict[str, int]:
-        c = {f"encoder_{k}": int(v) for k, v in self.driver.counters().items()}
+        c = self.inputs.counters()
+        c.update({f"reading_{k}": v for k, v in self.gate.counters().items()})
         c.update(
             published=self.motion_pub.published,
             invalid_published=self.invalid_published,
-            odometry_resets=self.odometry.resets,
+            odometry_resets=self.odometry.resets + self.gate_resets,
             odometry_rejected=self.odometry.rejected,
         )
         if self.loop is not None:
             c.update(overruns=self.loop.overruns, skipped=self.loop.skipped)
         return c
 
+    def notes(self) -> dict[str, str]:
+        return {"encoders": self.driver.name, **{f"input_{k}": v for k, v in self.inputs.notes().items()}}
+
+    def _loop_rate(self) -> float:
+        return self.loop.stats().rate_hz if self.loop is not None else 0.0
+
     def publish_status(self, now: float | None = None) -> AgentStatus:
-        now = self._clock() if now is None else now
-        counters = self.counters()
-        rate = self.loop.stats().rate_hz if self.loop is not None else 0.0
-        status = AgentStatus(
-            stamp_s=now, agent=f"{ROLE}/{self.cfg.robot_id}", uptime_s=max(0.0, now - self._t_start),
-            loop_rate_hz=rate, counters=counters, notes={"encoders": self.driver.name},
-        )
-        self.status_pub.put(status)
-        log.info("status %s", " ".join(f"{k}={v}" for k, v in sorted(counters.items())))
-        return status
+        return self.status.publish(now)
 
     def run(self, stop: threading.Event | None = None, duration_s: float | None = None) -> None:
         self.loop = RateLoop(self.cfg.publish_rate_hz, name=f"ugv/{self.cfg.robot_id}")
         self.loop.run(self.step, stop=stop, duration_s=duration_s)
 
 
-def install_stop_handlers(stop: threading.Event) -> None:
-    """SIGINT and SIGTERM (systemd stop) set ``stop`` so the session closes cleanly."""
+def main(cfg: UGVAgentConfig, duration_s: float | None = None, stop: threading.Event | None = None) -> ExitStatus:
+    """Run the UGV agent on Zenoh until ``stop`` is set or ``duration_s`` (s) passes.
 
-    def handler(signum, _frame):
-        log.info("signal %d: stopping", signum)
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
-
-
-def main(cfg: UGVAgentConfig, duration_s: float | None = None, stop: threading.Event | None = None) -> int:
-    """Run the UGV agent on Zenoh until stopped; returns an ``ExitStatus``."""
+    Returns ``ExitStatus.OK``; raises ``ConfigError`` (bad vehicle file, TLS files),
+    ``TransportError`` (the session cannot open) or ``DeviceError`` (encoders), which
+    ``common.node.run_node`` turns into the exit status.
+    """
     stop = stop or threading.Event()
-    try:
-        ugv = cfg.ugv()
-    except Exception as err:  # noqa: BLE001 - config errors end the run with a message
-        log.error("vehicle config: %s", err)
-        return ExitStatus.CONFIG_ERROR
-    try:
-        transport = ZenohTransport(cfg.transport)
-    except Exception as err:  # noqa: BLE001 - zenoh raises ZError
-        log.error("cannot open the Zenoh session: %s", err)
-        return ExitStatus.TRANSPORT_ERROR
+    ugv = cfg.ugv()
+    transport = open_transport(cfg.transport, identity=(ROLE, cfg.robot_id))
     driver = None
     try:
         transport.declare_liveliness(ROLE, cfg.robot_id)

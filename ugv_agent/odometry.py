@@ -49,14 +49,14 @@ the measured values; tests/integration/test_ugv_loopback.py holds the live agent
 class OdometryConfig(StrictModel):
     """Estimator settings (the geometry comes from ``common.config.UGVConfig``)."""
 
-    sample_rate_hz: float = Field(50.0, gt=0.0, description="nominal encoder reading rate the filters are designed for")
+    sample_rate_hz: float = Field(50.0, gt=0.0, le=10_000.0, description="nominal encoder reading rate the filters are designed for")
     accel_cutoff_hz: float = Field(5.0, gt=0.0, description="Butterworth cutoff of the a_x low-pass")
     accel_filter_order: int = Field(2, ge=1, le=8)
     speed_cutoff_hz: float | None = Field(None, gt=0.0, description="optional low-pass of v_x (None: raw)")
     yaw_rate_cutoff_hz: float | None = Field(8.0, gt=0.0, description="optional low-pass of omega_z (None: raw)")
     rate_filter_order: int = Field(2, ge=1, le=8, description="order of the v_x / omega_z low-passes")
-    accel_warmup_s: float = Field(0.5, ge=0.0, description="a_x invalid for this long after a (re)start")
-    max_gap_s: float = Field(0.2, gt=0.0, description="a longer gap between readings resets the estimator")
+    accel_warmup_s: float = Field(0.5, ge=0.0, le=60.0, description="a_x invalid for this long after a (re)start")
+    max_gap_s: float = Field(0.2, gt=0.0, le=60.0, description="a longer gap between readings resets the estimator")
 
     @model_validator(mode="after")
     def _below_nyquist(self) -> "OdometryConfig":

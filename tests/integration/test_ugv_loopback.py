@@ -1,12 +1,16 @@
 """Loopback integration: ``copa sim ugv`` and ``copa ugv`` as separate processes over real Zenoh
-on 127.0.0.1, observed from this (third) process.
+on 127.0.0.1 with TLS, mutual authentication and access control on (a test PKI), observed from this
+(third) process.
 
 - motion estimates arrive at 50 +- 5 Hz and match the simulated truth (matched by stamp) within
   ``ESTIMATOR_RMSE_BOUNDS`` over simulated time [1, 6] s of scenarios/random.yaml (the simulator
   holds t_sim = 0 until the agent subscribes, so that window is the same in every run);
-- malformed payloads on the encoder topic are rejected and counted by the agent (its status
-  message and log line) and on the motion topic by this process's subscription, while the agent
-  keeps publishing valid estimates at rate;
+- malformed payloads on the encoder topic (from a session holding the simulator's certificate,
+  which may publish there; an integer of 400 digits among them) are rejected and counted by the
+  agent (its status message and log line) and on the motion topic by this process's subscription,
+  while the agent keeps publishing valid estimates at rate;
+- encoder readings stamped 1000 s in the future are rejected and counted, and real readings keep
+  flowing (valid estimates at rate afterwards);
 - the agent's liveliness token disappears when the agent is killed (SIGKILL).
 
 Free ports are picked at run time, multicast scouting is off, every wait is bounded and both
@@ -21,6 +25,7 @@ import time
 import numpy as np
 import pytest
 
+from common.messages import WheelEncoderTicks
 from common.topics import liveliness_key, topic
 from common.transport import ZenohTransport
 from sim.loopback import LoopbackUGV, wait_until
@@ -120,30 +125,66 @@ def test_estimates_at_rate_and_matching_truth(loop):
         assert err[name] <= bound, (name, err[name])
 
 
+def rate_and_valid_since(rec, t0):
+    after = rec["motion"].since(t0)
+    return len(after) / (time.monotonic() - t0), after
+
+
 def test_malformed_payloads_rejected_counted_and_agent_keeps_publishing(loop):
     lb, transport, subs, rec, _ = loop
     encoders_key = topic("ugv_encoders").key(lb.fleet, lb.robot_id)
     motion_key = topic("ugv_motion").key(lb.fleet, lb.robot_id)
-    bad = [b"garbage", b"{}", b'{"stamp_s": 1.0, "left_ticks": "x", "right_ticks": 0}', b"\xff" * 64,
-           b'{"schema_version": 42, "stamp_s": 1.0, "left_ticks": 0, "right_ticks": 0}']
+    huge = b'{"stamp_s": %.3f, "left_ticks": 1%s, "right_ticks": 0}' % (time.time(), b"0" * 400)
+    bad = [b"garbage", b"{}", b'{"stamp_s": 1.0, "left_ticks": "x", "right_ticks": 0}', b"\xff" * 64, huge]
     assert len(bad) == N_MALFORMED
-    for payload in bad:
-        transport.put_raw(encoders_key, payload)
-        transport.put_raw(motion_key, payload)
+    injector = ZenohTransport(lb.observer_config("sim/sim1"))  # may publish encoder ticks
+    try:
+        time.sleep(0.5)  # its session meets the agent's
+        for payload in bad:
+            injector.put_raw(encoders_key, payload)
+            transport.put_raw(motion_key, payload)  # the observer may not: only its own session sees it
 
-    def agent_counted():
-        st = subs["status"].latest
-        return st is not None and st.counters.get("encoder_malformed") == N_MALFORMED
+        def agent_counted():
+            st = subs["status"].latest
+            return st is not None and st.counters.get("encoder_malformed") == N_MALFORMED
 
-    assert wait_until(agent_counted, EVENT_TIMEOUT_S), subs["status"].latest
+        assert wait_until(agent_counted, EVENT_TIMEOUT_S), subs["status"].latest
+    finally:
+        injector.close()
     assert wait_until(lambda: subs["motion"].decode_errors == N_MALFORMED, EVENT_TIMEOUT_S)
     t0 = time.monotonic()
     time.sleep(1.0)
-    after = rec["motion"].since(t0)
-    assert abs(len(after) / (time.monotonic() - t0) - RATE_HZ) <= RATE_TOL_HZ
+    rate, after = rate_and_valid_since(rec, t0)
+    assert abs(rate - RATE_HZ) <= RATE_TOL_HZ
     assert after and sum(m.valid for m in after) >= MIN_VALID_FRACTION * len(after)
     assert lb.agent.poll() is None and lb.sim.poll() is None
     assert wait_until(lambda: f"encoder_malformed={N_MALFORMED}" in lb.log("agent"), EVENT_TIMEOUT_S)
+
+
+def test_future_stamped_encoder_readings_are_rejected_and_real_ones_keep_flowing(loop):
+    lb, _, subs, rec, _ = loop
+    forger = ZenohTransport(lb.observer_config("sim/sim1"))
+    try:
+        pub = forger.publisher(topic("ugv_encoders"), lb.robot_id)
+        assert pub.wait_for_subscribers(EVENT_TIMEOUT_S)
+        before = subs["status"].latest.counters.get("encoder_stamp_rejected", 0)
+        for k in range(N_MALFORMED):
+            pub.put(WheelEncoderTicks(stamp_s=time.time() + 1000.0, left_ticks=10**9 + k, right_ticks=10**9 + k))
+        t0 = time.monotonic()
+
+        def counted():
+            st = subs["status"].latest
+            return st is not None and st.counters.get("encoder_stamp_rejected", 0) >= before + N_MALFORMED
+
+        assert wait_until(counted, EVENT_TIMEOUT_S), subs["status"].latest
+    finally:
+        forger.close()
+    time.sleep(1.0)
+    rate, after = rate_and_valid_since(rec, t0)
+    assert abs(rate - RATE_HZ) <= RATE_TOL_HZ
+    assert sum(m.valid for m in after) >= MIN_VALID_FRACTION * len(after)
+    assert all(abs(m.v_x) < 20.0 for m in after)  # none of the forged 10^9 ticks got in
+    assert lb.agent.poll() is None
 
 
 def test_liveliness_token_disappears_when_agent_killed(loop):

@@ -20,24 +20,28 @@ MOTION = topic("ugv_motion")
 PERIOD = 1.0 / MOTION.rate_hz
 
 
+WALL_S = 1.7e9  # the receivers' wall clock (s); stamps are checked against it
+
+
 class FakeClock:
-    def __init__(self):
-        self.t = 1000.0
+    def __init__(self, t=1000.0):
+        self.t = t
 
     def __call__(self):
         return self.t
 
 
-def motion(v=1.0, valid=True):
-    return UGVMotionEstimate(stamp_s=0.0, v_x=v, a_x=0.0, omega_z=0.0, valid=valid)
+def motion(v=1.0, valid=True, stamp_s=WALL_S):
+    return UGVMotionEstimate(stamp_s=stamp_s, v_x=v, a_x=0.0, omega_z=0.0, valid=valid)
 
 
 @pytest.fixture
 def net():
     clock = FakeClock()
     bus = InMemoryBus()
-    pub_side = InMemoryTransport(bus, fleet="f1", clock=clock)
-    sub_side = InMemoryTransport(bus, fleet="f1", clock=clock)
+    wall = FakeClock(WALL_S)
+    pub_side = InMemoryTransport(bus, fleet="f1", clock=clock, wall_clock=wall)
+    sub_side = InMemoryTransport(bus, fleet="f1", clock=clock, wall_clock=wall)
     yield clock, pub_side, sub_side
     pub_side.close()
     sub_side.close()
@@ -129,13 +133,13 @@ def test_malformed_payloads_are_counted_logged_not_raised(net, caplog):
     key = MOTION.key("f1", "u1")
     pub.put(motion(1.0))
     with caplog.at_level(logging.WARNING, logger="common.transport"):
-        for bad in (b"garbage", b"{}", b'{"stamp_s": 1, "v_x": 1}', WheelEncoderTicks(stamp_s=1, left_ticks=1, right_ticks=2).encode()):
+        for bad in (b"garbage", b"{}", b'{"stamp_s": 1, "v_x": 1}', WheelEncoderTicks(stamp_s=WALL_S, left_ticks=1, right_ticks=2).encode()):
             a.put_raw(key, bad)
     pub.put(motion(2.0))
     assert sub.decode_errors == 4 and sub.count == 2 and sub.latest.v_x == 2.0
     assert "cannot decode UGVMotionEstimate" in sub.last_error
     assert sub.counters()["decode_errors"] == 4
-    assert len([r for r in caplog.records if "malformed" in r.getMessage()]) == 1  # rate-limited
+    assert len([r for r in caplog.records if "rejected" in r.getMessage()]) == 1  # rate-limited
 
 
 def test_queue_drain_and_callbacks(net):
@@ -145,7 +149,7 @@ def test_queue_drain_and_callbacks(net):
     boom = b.subscribe(topic("ugv_encoders"), "u1", on_message=lambda m: 1 / 0)  # a buggy consumer
     pub = a.publisher(topic("ugv_encoders"), "u1")
     for i in range(5):
-        pub.put(WheelEncoderTicks(stamp_s=i, left_ticks=i, right_ticks=-i))
+        pub.put(WheelEncoderTicks(stamp_s=WALL_S + 0.01 * i, left_ticks=i, right_ticks=-i))
     assert [m.left_ticks for m in sub.drain()] == [2, 3, 4]  # bounded: oldest dropped
     assert sub.drain() == [] and len(got) == 5 and boom.count == 5
     with pytest.raises(RuntimeError, match="no queue"):
@@ -173,11 +177,37 @@ def test_liveliness_tokens(net):
 def test_policy_is_configurable():
     clock = FakeClock()
     bus = InMemoryBus()
-    t = InMemoryTransport(bus, policy=SubscriptionPolicy(alive_periods=50.0), clock=clock)
+    t = InMemoryTransport(bus, policy=SubscriptionPolicy(alive_periods=50.0), clock=clock, wall_clock=None)
     sub = t.subscribe(MOTION, "u1")
     t.publisher(MOTION, "u1").put(motion())
     clock.t += 0.5
     assert sub.alive()  # 0.5 s < 50 periods of 20 ms
+
+
+def test_stamps_outside_the_window_are_rejected_counted_and_never_poison(net):
+    clock, a, b = net
+    sub = b.subscribe(MOTION, "u1")
+    key = MOTION.key("f1", "u1")
+    a.put_raw(key, motion(1.0).encode())
+    future = motion(9.0, stamp_s=WALL_S + 1e6).model_copy(update={"seq": 1})
+    stale = motion(8.0, stamp_s=WALL_S - 3600.0).model_copy(update={"seq": 2})
+    just_ahead = motion(7.0, stamp_s=WALL_S + 0.1).model_copy(update={"seq": 3})
+    for m in (future, stale):
+        a.put_raw(key, m.encode())
+    assert sub.stamp_errors == 2 and sub.decode_errors == 0 and sub.latest.v_x == 1.0
+    assert "in the future" in sub.last_error or "old" in sub.last_error
+    a.put_raw(key, just_ahead.encode())  # within max_stamp_future_s: accepted
+    assert sub.latest.v_x == 7.0 and sub.counters()["stamp_errors"] == 2
+
+
+def test_a_forged_huge_sequence_number_does_not_poison_the_stream(net):
+    clock, a, b = net
+    sub = b.subscribe(MOTION, "u1")
+    key = MOTION.key("f1", "u1")
+    for seq in (0, 1, 2**62, 3, 4):
+        a.put_raw(key, motion().model_copy(update={"seq": seq}).encode())
+    assert sub.seq_errors == 2 and sub.seq_gaps == 0  # the jump and the fall back
+    assert sub.health().seq_ok  # 3 -> 4 rose again
 
 
 def test_key_matching():
@@ -197,9 +227,20 @@ def test_transport_config_validation_and_cli_overrides():
         parse_config({"mode": "client"}, TransportConfig)
     with pytest.raises(ConfigError, match="listne"):
         parse_config({"listne": []}, TransportConfig)
+    with pytest.raises(ConfigError, match="multicast_scouting"):
+        parse_config({"multicast_scouting": True}, TransportConfig)
+    with pytest.raises(ConfigError, match="tls"):
+        parse_config({"listen": ["tcp/127.0.0.1:7447"]}, TransportConfig)  # security on: TLS only
+    with pytest.raises(ConfigError, match="binds every interface"):
+        parse_config({"listen": ["tls/0.0.0.0:7447"]}, TransportConfig)
+    assert parse_config({"listen": ["tls/0.0.0.0:7447"], "listen_all_interfaces": True}, TransportConfig)
     p = argparse.ArgumentParser()
     add_cli_arguments(p)
-    args = p.parse_args(["--fleet", "f9", "--listen", "tcp/127.0.0.1:1", "--connect", "tcp/127.0.0.1:2", "--no-multicast"])
-    cfg = config_from_cli(args, TransportConfig(multicast_scouting=True))
-    assert cfg.fleet == "f9" and cfg.listen == ["tcp/127.0.0.1:1"] and cfg.connect == ["tcp/127.0.0.1:2"]
-    assert cfg.multicast_scouting is False
+    args = p.parse_args(["--fleet", "f9", "--listen", "tls/127.0.0.1:1", "--connect", "tls/127.0.0.1:2", "--no-multicast",
+                         "--identity", "observer:o1"])
+    cfg = config_from_cli(args, TransportConfig(gossip_scouting=False))
+    assert cfg.fleet == "f9" and cfg.listen == ["tls/127.0.0.1:1"] and cfg.connect == ["tls/127.0.0.1:2"]
+    assert cfg.multicast_scouting is False and cfg.gossip_scouting is False and cfg.security.identity == "observer/o1"
+    args = p.parse_args(["--listen", "tcp/127.0.0.1:1"])
+    with pytest.raises(ConfigError, match="listen"):  # overrides are validated like the file
+        config_from_cli(args, TransportConfig())

@@ -33,7 +33,7 @@ class FakeWall:
 def rig():
     wall = FakeWall()
     bus = InMemoryBus()
-    sim_side, agent_side, probe = (InMemoryTransport(bus, fleet="f") for _ in range(3))
+    sim_side, agent_side, probe = (InMemoryTransport(bus, fleet="f", wall_clock=wall) for _ in range(3))
     vehicle = load_vehicle()
     cfg = load_agent_config("ugv.yaml")
     sim = SimUGVNode(load_scenario("scenarios/random.yaml"), vehicle, load_sim_config(), sim_side, ROBOT, wall)
