@@ -28,6 +28,7 @@ from common.messages import (
     GimbalState,
     Message,
     SimUGVTruth,
+    UAVCommand,
     UAVTelemetry,
     UGVMotionEstimate,
     UGVMotionForecast,
@@ -52,6 +53,8 @@ class QoS:
 
 
 CONTROL_QOS = QoS(priority="real_time", congestion="drop", express=True)
+COMMAND_QOS = QoS(priority="interactive_high", congestion="drop", express=True)
+"""For operator commands: ahead of data, never blocking; the sender repeats until acknowledged."""
 """For data a controller consumes each cycle: newest wins, never queued, never blocking."""
 TELEMETRY_QOS = QoS(priority="data_high", congestion="drop", express=True)
 DATA_QOS = QoS(priority="data", congestion="drop", express=False)
@@ -125,6 +128,8 @@ _TOPIC_LIST: tuple[Topic, ...] = (
           description="predicted UGV motion over the MPC horizon"),
     Topic("uav_status", ROOT + "/{fleet}/uav/{robot}/status", AgentStatus, 1.0, STATUS_QOS,
           description="UAV agent health counters"),
+    Topic("uav_command", ROOT + "/{fleet}/uav/{robot}/cmd", UAVCommand, 0.0, COMMAND_QOS,
+          description="operator commands to the UAV agent (copa uav land); only the UAV's identity may publish"),
 )
 
 TOPICS: dict[str, Topic] = {t.name: t for t in _TOPIC_LIST}
