@@ -133,8 +133,9 @@ def run_node(name: str, body: Callable[[threading.Event], int | ExitStatus],
     """Run ``body(stop)`` as the node ``name`` (e.g. 'copa ugv'); returns its exit status.
 
     ConfigError / ValueError (pydantic's ValidationError too) -> CONFIG_ERROR, NodeError -> its
-    status, each as one line ``<name>: <text>`` on stderr; any other exception -> FAILURE with
-    its traceback in the log.
+    status, each as one line ``<name>: <text>`` on stderr; ModuleNotFoundError propagates (the
+    ``copa`` edge names the missing extra); any other exception -> FAILURE with its traceback in
+    the log.
     """
     stop = install_stop_handlers(stop)
     try:
@@ -147,6 +148,8 @@ def run_node(name: str, body: Callable[[threading.Event], int | ExitStatus],
         return int(ExitStatus.CONFIG_ERROR)
     except KeyboardInterrupt:
         return 130
+    except ModuleNotFoundError:
+        raise  # the CLI names the missing extra (experiments.cli.main)
     except Exception:  # noqa: BLE001 - a bug: keep the traceback for the report
         log.exception("%s failed", name)
         return int(ExitStatus.FAILURE)

@@ -55,7 +55,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Literal
 
-from pydantic import Field, field_validator
+from pydantic import field_validator
 
 from common.config import REPO_ROOT, ConfigError, StrictModel
 from common.topics import ROOT, check_id, topic

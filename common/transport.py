@@ -28,7 +28,6 @@ import logging
 import threading
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import Callable, Generic, Literal, TypeVar
 
 from pydantic import Field, model_validator

@@ -29,7 +29,7 @@ from typing import Callable
 
 from common.config import UGVConfig
 from common.messages import AgentStatus, UGVMotionEstimate
-from common.node import DeviceError, ExitStatus, InputSet, StatusReporter, TransportError, install_stop_handlers  # noqa: F401
+from common.node import ExitStatus, InputSet, StatusReporter
 from common.rate import RateLoop
 from common.topics import topic
 from common.transport import Transport, open_transport

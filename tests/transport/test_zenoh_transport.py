@@ -10,7 +10,7 @@ import pytest
 from common.messages import UGVMotionEstimate
 from common.topics import TOPICS, topic
 from common.config import ConfigError
-from common.security import Identity, SecurityConfig, fleet_acl, zenohd_config
+from common.security import Identity, SecurityConfig, zenohd_config
 from common.transport import TransportConfig, ZenohTransport, zenoh_config
 from sim.loopback import endpoint, free_tcp_port, make_test_pki, secure_config, wait_until
 
