@@ -31,7 +31,8 @@ Every process applies the fleet's rules (``acl.json``, written by ``copa deploy 
 it receives (ingress) and sends (egress), with ``default_permission: deny``: a message is
 dropped unless an allow rule names its sender's CN, its kind and its key.
 
-PKI directory (``copa deploy certs --out DIR``; on a robot ``/etc/copa/pki``)::
+PKI directory (``copa deploy certs --out DIR``; on a robot ``/etc/copa/pki``, on a developer's
+machine ``~/.copa/pki``, the default of ``SecurityConfig.pki_dir``)::
 
     ca.pem                 the fleet's CA certificate (every machine)
     ca.key                 the CA's private key (0600; keep it off the robots)
@@ -67,7 +68,10 @@ SIM_STANDIN_TOPICS = ("ugv_encoders", "uav_camera")
 """Sensor topics a simulator publishes for the robots it simulates."""
 
 CA_FILE, CA_KEY_FILE, ACL_FILE, FLEET_FILE = "ca.pem", "ca.key", "acl.json", "fleet.json"
-DEFAULT_PKI_DIR = "/etc/copa/pki"
+DEFAULT_PKI_DIR = "~/.copa/pki"
+"""Where a session looks for its PKI unless its config says (a developer's machine)."""
+ROBOT_PKI_DIR = "/etc/copa/pki"
+"""Where the robots keep it (deploy/ugv-robot.yaml, deploy/zenoh/*.json5)."""
 MESSAGES_READ = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
 MESSAGES_SEND = ["put", "delete", "liveliness_token"]
 WILDCARD_HOSTS = {"0.0.0.0", "::", "[::]", "*", ""}
@@ -171,6 +175,17 @@ def fleet_acl(fleet: str, identities: Iterable[Identity]) -> dict[str, Any]:
         if own:
             policies.append({"id": f"own-{i.stem}", "rules": own, "subjects": [i.stem]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+
+def check_acl_fleet(acl: dict[str, Any], fleet: str, source: str) -> None:
+    """The ACL must be the fleet's: its rules name ``copa/<fleet>/...`` (else every message of
+    this session would be denied, silently)."""
+    prefix = f"{ROOT}/{fleet}/"
+    keys = [k for r in acl.get("rules") or [] if isinstance(r, dict) for k in r.get("key_exprs") or []]
+    if not any(isinstance(k, str) and k.startswith(prefix) for k in keys):
+        fleets = sorted({k.split("/")[1] for k in keys if isinstance(k, str) and k.count("/") >= 2})
+        raise ConfigError(f"{source}: the access control is for fleet(s) {', '.join(fleets) or '?'}, "
+                          f"not {fleet!r} (transport.fleet / --fleet, or the PKI of that fleet)")
 
 
 def check_acl(acl: Any, source: str) -> dict[str, Any]:
@@ -588,7 +603,7 @@ EXAMPLE_IDENTITIES = (Identity("ugv", "ugv1"), Identity("uav", "uav1"), Identity
 """The fleet the shipped ``deploy/zenoh/*.json5`` are written for (``deploy_zenoh_files``)."""
 
 
-def deploy_zenoh_files(pki_dir: str = DEFAULT_PKI_DIR, fleet: str = EXAMPLE_FLEET,
+def deploy_zenoh_files(pki_dir: str = ROBOT_PKI_DIR, fleet: str = EXAMPLE_FLEET,
                        identities: Iterable[Identity] = EXAMPLE_IDENTITIES) -> dict[str, bytes]:
     """The text of ``deploy/zenoh/*.json5`` (a test keeps the shipped files equal to it)."""
     idents = list(identities)

@@ -46,6 +46,7 @@ from common.messages import (  # noqa: F401 - re-exported for nodes
 from common.node import TransportError, one_line
 from common.security import (
     SecurityConfig,
+    check_acl_fleet,
     check_effective,
     is_loopback_host,
     is_wildcard_host,
@@ -638,6 +639,7 @@ def zenoh_config(cfg: TransportConfig, identity: tuple[str, str] | None = None):
     sec = cfg.security
     if sec.enabled:
         files = security_files(sec, identity)
+        check_acl_fleet(files.acl, cfg.fleet, f"transport.security.access_control ({sec.access_control})")
         zc.insert_json5("transport/link/protocols", json.dumps(["tls"]))
         zc.insert_json5("transport/link/tls", json.dumps(tls_section(sec, files)))
         zc.insert_json5("access_control", json.dumps(files.acl))

@@ -15,6 +15,7 @@ from common.config import REPO_ROOT, ConfigError
 from common.security import (
     Identity,
     SecurityConfig,
+    check_acl_fleet,
     check_effective,
     deploy_zenoh_files,
     fleet_acl,
@@ -99,6 +100,13 @@ def test_fleet_acl_denies_by_default_and_scopes_each_identity():
     assert sim == ["copa/f/sim/**", "copa/f/ugv/*/encoders", "copa/f/uav/*/camera"]
     assert set(rules_of(acl, "observer-o1")) == {"read", "send"}  # publishes nothing
     assert rules_of(acl, "ugv-u1")["send"]["flows"] == ["egress"]
+
+
+def test_an_acl_of_another_fleet_is_refused_not_silently_denying_everything():
+    acl = fleet_acl("default", [Identity("ugv", "u1")])
+    check_acl_fleet(acl, "default", "acl.json")
+    with pytest.raises(ConfigError, match="for fleet\\(s\\) default, not 'dev'"):
+        check_acl_fleet(acl, "dev", "acl.json")
 
 
 def test_the_effective_config_checks_refuse_what_is_unsafe():

@@ -88,13 +88,13 @@ def test_zenoh_config_from_fields_and_file(tmp_path, pki):
     assert json.loads(zc.get_json("access_control"))["default_permission"] == "deny"
     f = tmp_path / "z.json5"
     f.write_text('{ mode: "client", connect: { endpoints: ["tls/10.0.0.1:7447"] } }')
-    zc = zenoh_config(TransportConfig(mode="client", zenoh_config_file=str(f),
+    zc = zenoh_config(TransportConfig(fleet="zt", mode="client", zenoh_config_file=str(f),
                                       security=SecurityConfig(pki_dir=str(pki / "zt"), identity="ugv/u1")))
     assert json.loads(zc.get_json("connect/endpoints")) == ["tls/10.0.0.1:7447"]
     assert json.loads(zc.get_json("mode")) == "client"
     f.write_text('{ mode: "peer", listen: { endpoints: ["tcp/0.0.0.0:7447"] } }')  # an unsafe file is refused
     with pytest.raises(ConfigError, match="binds every interface"):
-        zenoh_config(TransportConfig(zenoh_config_file=str(f), security=SecurityConfig(
+        zenoh_config(TransportConfig(fleet="zt", zenoh_config_file=str(f), security=SecurityConfig(
             pki_dir=str(pki / "zt"), identity="ugv/u1")))
 
 
