@@ -14,9 +14,17 @@ agent code runs on a robot, in the simulator and in unit tests.
 - ``declare_liveliness(role, robot)`` declares the agent's liveliness token;
   ``watch_liveliness`` tracks which tokens are alive.
 
-``ZenohTransport`` speaks eclipse-zenoh 1.x: peer mode with explicit listen/connect endpoints and
-multicast scouting on or off from config, or client mode to a zenohd router. Always ``close()``
-it (or use it as a context manager): a process with an open Zenoh session may not exit.
+``ZenohTransport`` speaks eclipse-zenoh 1.x: peer mode with explicit listen/connect endpoints, or
+client mode to a zenohd router; always TLS with mutual authentication and the fleet's access
+control (``TransportConfig.security``, ``common.security``), multicast scouting off, listeners only
+on the addresses named; the effective configuration is checked before the session opens (a bad
+one is a ``ConfigError`` naming the field; a session Zenoh cannot open is a
+``common.node.TransportError``). Always ``close()`` it (or use it as a context manager): a
+process with an open Zenoh session may not exit.
+
+Every payload is decoded with the receiver's stamp window (``SubscriptionPolicy``:
+``max_stamp_future_s``, ``max_stamp_age_s``, against ``wall_clock``); rejected payloads are
+counted (``decode_errors``, ``stamp_errors``) and never replace the latest message.
 """
 
 from __future__ import annotations

@@ -148,12 +148,13 @@ def build_cases():
                 unclassified.append((cmd, name, xfail))
                 continue
             required = [(b, valid_value(kinds[b], b, SCRATCH)) for b in opts if b.required and b is not a]
-            for i, bad in enumerate(bad_values(kinds[a], a, SCRATCH)):
+            for bad in bad_values(kinds[a], a, SCRATCH):
                 argv = list(cmd)
                 for b, v in required:
-                    argv += [b.option_strings[0], v] if b.nargs not in ("+", "*") else [b.option_strings[0], v]
+                    argv += [b.option_strings[0], v]
                 argv += [name, bad]
-                cases.append((f"{' '.join(cmd)} {name} #{i} {bad[-30:]}", cmd, name, argv, xfail))
+                label = bad.replace(str(SCRATCH), "<tmp>")  # ids equal in every pytest-xdist worker
+                cases.append((f"{' '.join(cmd)} {name} {label}", cmd, name, argv, xfail))
     return cases, unclassified
 
 

@@ -57,9 +57,12 @@ def test_mcnemar_matches_paper():
     assert mcnemar(0, 0) == (0.0, 1.0)
 
 
-def test_cli_registers_predictor_commands():
+def test_cli_registers_predictor_commands(tmp_path, monkeypatch):
     from experiments.cli import build_parser
 
+    monkeypatch.chdir(tmp_path)  # input files are checked where the command line is parsed
+    for name in ("x.csv", "m.pt"):
+        (tmp_path / name).write_text("")
     parser = build_parser()  # uav_agent.cli's predictor commands + experiments.predictor_cli's
     a = parser.parse_args(["predictor", "train", "--data", "x.csv", "--out", "d", "--epochs", "3", "--device", "cpu"])
     assert a.epochs == 3 and callable(a.func)
