@@ -13,6 +13,7 @@ identity of the PKI). Multicast scouting is off; only explicit loopback endpoint
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -157,11 +158,13 @@ class LoopbackUGV:
         return proc.returncode
 
     def stop(self) -> None:
+        """Stop both processes; the run's PKI (its private keys) goes with them, the logs stay."""
         for p in (self.agent, self.sim):
             self.kill(p)
         for f in self._logs:
             f.close()
         self._logs.clear()
+        shutil.rmtree(self.pki_dir, ignore_errors=True)
 
     def __enter__(self) -> "LoopbackUGV":
         try:
