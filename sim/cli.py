@@ -9,16 +9,15 @@
 from __future__ import annotations
 
 import argparse
-import logging
-import sys
-import threading
 from typing import Callable
 
-from common.config import ConfigError, parse_config
+from common import cliargs
+from common.node import LOG_LEVELS, ExitStatus, NodeError, configure_logging, run_node
 from common.transport import add_cli_arguments, config_from_cli
 
-LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
-SIM_UGV_LISTEN = "tcp/127.0.0.1:7446"  # default listen endpoint of `copa sim ugv` (configs/ugv.yaml connects here)
+SIM_UGV_LISTEN = "tls/127.0.0.1:7446"  # default listen endpoint of `copa sim ugv` (configs/ugv.yaml connects here)
+SIM_IDENTITY = ("sim", "sim1")  # default identity of the simulator's nodes (certificate sim-sim1.pem)
+MAX_WAIT_SUBSCRIBER_S = 3600.0
 
 SimCommand = Callable[[argparse._SubParsersAction], None]
 
@@ -34,7 +33,7 @@ def register_nested(parser: argparse.ArgumentParser) -> argparse._SubParsersActi
     nested = parser.add_subparsers(dest="sim_command", metavar="SIM_COMMAND")
     for add in SIM_COMMANDS:
         add(nested)
-    parser.set_defaults(func=lambda _args: (parser.print_help(), 2)[1])
+    parser.set_defaults(func=lambda _args: (parser.print_help(), int(ExitStatus.CONFIG_ERROR))[1])
     return nested
 
 
@@ -53,70 +52,59 @@ def add_ugv(nested) -> None:
     p = nested.add_parser(
         "ugv", help="run the simulated UGV in real time, publishing its encoder ticks over Zenoh",
         description="Run the scenario's UGV in real time; publish wheel-encoder ticks on "
-        "copa/<fleet>/ugv/<id>/encoders and the truth on copa/<fleet>/sim/ugv/<id>/truth.",
+        "copa/<fleet>/ugv/<id>/encoders and the truth on copa/<fleet>/sim/ugv/<id>/truth "
+        "(identity sim/sim1 by default: --identity).",
     )
-    p.add_argument("--scenario", required=True, help="scenario YAML (e.g. scenarios/random.yaml)")
-    p.add_argument("--sim-config", default="sim.yaml", help="simulator YAML (default: configs/sim.yaml)")
-    p.add_argument("--vehicle", default="vehicle.yaml", help="vehicle YAML (default: configs/vehicle.yaml)")
-    p.add_argument("--robot-id", default="ugv1", help="UGV id (default ugv1)")
-    p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S wall-clock seconds")
-    p.add_argument("--wait-subscriber", type=float, default=0.0, metavar="S",
-                   help="hold simulated time at 0 until an encoder subscriber appears (at most S s)")
-    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    p.add_argument("--scenario", type=cliargs.config_file, required=True,
+                   help="scenario YAML, as given or under configs/ (e.g. scenarios/random.yaml)")
+    p.add_argument("--sim-config", type=cliargs.config_file, default="sim.yaml",
+                   help="simulator YAML (default: configs/sim.yaml)")
+    p.add_argument("--vehicle", type=cliargs.config_file, default="vehicle.yaml",
+                   help="vehicle YAML (default: configs/vehicle.yaml)")
+    p.add_argument("--robot-id", type=cliargs.key_chunk, default="ugv1", help="id of the simulated UGV (default ugv1)")
+    p.add_argument("--seed", type=cliargs.bounded(int, 0, 2**63 - 1, name="integer in [0, 2**63-1]"),
+                   help="override the scenario's seed (integer >= 0; default: the scenario's)")
+    p.add_argument("--duration", type=cliargs.positive_float, metavar="S",
+                   help="stop after S wall-clock seconds (default: when the scenario ends)")
+    p.add_argument("--wait-subscriber", type=cliargs.bounded(float, 0.0, MAX_WAIT_SUBSCRIBER_S,
+                                                             name=f"number in [0, {MAX_WAIT_SUBSCRIBER_S:g}]"),
+                   default=0.0, metavar="S",
+                   help="hold simulated time at 0 until an encoder subscriber appears, at most S s "
+                        "(default 0: start at once); SIGINT/SIGTERM end the wait at once")
+    p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="log level (default: INFO)")
     add_cli_arguments(p)
     p.set_defaults(func=run_ugv)
 
 
 def run_ugv(args: argparse.Namespace) -> int:
-    logging.basicConfig(level=args.log_level, format=LOG_FORMAT, stream=sys.stderr)
-    from common.config import load_vehicle
-    from common.transport import TransportConfig, ZenohTransport
-    from sim.config import load_sim_config
-    from sim.scenario import load_scenario
-    from sim.ugv_node import main
+    configure_logging(args.log_level)
 
-    try:
+    def body(stop) -> ExitStatus:
+        from common.config import load_vehicle, with_overrides
+        from common.transport import TransportConfig, open_transport
+        from sim.config import load_sim_config
+        from sim.scenario import load_scenario
+        from sim.ugv_node import main
+
         scenario = load_scenario(args.scenario)
         if args.seed is not None:
-            scenario = scenario.model_copy(update={"seed": args.seed})
+            scenario = with_overrides(scenario, "--seed", seed=args.seed)
         vehicle = load_vehicle(args.vehicle)
         sim_cfg = load_sim_config(args.sim_config)
         tcfg = config_from_cli(args, TransportConfig(listen=[SIM_UGV_LISTEN]))
-    except (ConfigError, ValueError) as err:
-        print(f"copa sim ugv: {err}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    _install_stop_handlers(stop)
-    try:
-        transport = ZenohTransport(tcfg)
-    except Exception as err:  # noqa: BLE001 - zenoh raises ZError
-        print(f"copa sim ugv: cannot open the Zenoh session: {err}", file=sys.stderr)
-        return 3
-    try:
-        return main(scenario, vehicle, sim_cfg, transport, args.robot_id, duration_s=args.duration, stop=stop,
-                    wait_subscriber_s=args.wait_subscriber)
-    finally:
-        transport.close()
+        transport = open_transport(tcfg, identity=SIM_IDENTITY)
+        try:
+            return main(scenario, vehicle, sim_cfg, transport, args.robot_id, duration_s=args.duration, stop=stop,
+                        wait_subscriber_s=args.wait_subscriber)
+        finally:
+            transport.close()
 
-
-def _install_stop_handlers(stop: threading.Event) -> None:
-    import signal
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda _s, _f: stop.set())
+    return run_node("copa sim ugv", body)
 
 
 # --------------------------------------------------------------------------------------------
 # copa sim vehicle
 # --------------------------------------------------------------------------------------------
-
-
-def _host_port(text: str) -> tuple[str, int]:
-    host, sep, port = text.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return host, int(port)
 
 
 def add_vehicle(nested) -> None:
@@ -126,48 +114,49 @@ def add_vehicle(nested) -> None:
         "SITL does toward an offboard computer (sends to --mavlink-out, answers whoever talks to it); the UGV "
         "publishes its encoder ticks and truth over Zenoh as `copa sim ugv` does. See sim/vehicle/README.md.",
     )
-    p.add_argument("--scenario", required=True, help="scenario YAML (e.g. scenarios/random.yaml)")
-    p.add_argument("--config", default="mavlink.yaml",
+    p.add_argument("--scenario", type=cliargs.config_file, required=True,
+                   help="scenario YAML, as given or under configs/ (e.g. scenarios/random.yaml)")
+    p.add_argument("--config", type=cliargs.config_file, default="mavlink.yaml",
                    help="YAML with a sim_vehicle section (default: configs/mavlink.yaml)")
-    p.add_argument("--sim-config", default="sim.yaml", help="simulator YAML (default: configs/sim.yaml)")
-    p.add_argument("--vehicle", default="vehicle.yaml", help="vehicle YAML (default: configs/vehicle.yaml)")
-    p.add_argument("--mavlink-out", type=_host_port, metavar="HOST:PORT",
+    p.add_argument("--sim-config", type=cliargs.config_file, default="sim.yaml",
+                   help="simulator YAML (default: configs/sim.yaml)")
+    p.add_argument("--vehicle", type=cliargs.config_file, default="vehicle.yaml",
+                   help="vehicle YAML (default: configs/vehicle.yaml)")
+    p.add_argument("--mavlink-out", type=cliargs.host_port, metavar="HOST:PORT",
                    help="where telemetry goes (default from the config: 127.0.0.1:14540, PX4 SITL's offboard port)")
-    p.add_argument("--mavlink-listen", type=_host_port, metavar="HOST:PORT",
-                   help="UDP address the vehicle listens on (default from the config: 127.0.0.1:14580; port 0 = any)")
-    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (mode 0600; default: signing off)")
+    p.add_argument("--mavlink-listen", type=cliargs.host_port, metavar="HOST:PORT",
+                   help="UDP address the vehicle listens on (default from the config: 127.0.0.1:14580)")
+    p.add_argument("--signing-key", type=cliargs.existing_file, metavar="FILE",
+                   help="MAVLink 2 signing key file (mode 0600; default: signing off)")
     p.add_argument("--start", choices=("ground", "air"), help="ground: disarmed on the ground (default); air: the "
                    "scenario's initial state, armed, in AUTO.LOITER")
     p.add_argument("--ugv-start", choices=("immediately", "offboard"),
                    help="start the UGV at once (default) or when the vehicle first enters OFFBOARD")
-    p.add_argument("--no-ugv", action="store_true", help="run without the UGV and without Zenoh")
-    p.add_argument("--robot-id", default="ugv1", help="UGV id (default ugv1)")
-    p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S wall-clock seconds (default: scenario end)")
-    p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    p.add_argument("--no-ugv", action="store_true", help="run without the UGV and without Zenoh (default: with)")
+    p.add_argument("--robot-id", type=cliargs.key_chunk, default="ugv1", help="id of the simulated UGV (default ugv1)")
+    p.add_argument("--seed", type=cliargs.bounded(int, 0, 2**63 - 1, name="integer in [0, 2**63-1]"),
+                   help="override the scenario's seed (integer >= 0; default: the scenario's)")
+    p.add_argument("--duration", type=cliargs.positive_float, metavar="S",
+                   help="stop after S wall-clock seconds (default: when the scenario ends)")
+    p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="log level (default: INFO)")
     add_cli_arguments(p)
     p.set_defaults(func=run_vehicle)
 
 
 def run_vehicle(args: argparse.Namespace) -> int:
-    logging.basicConfig(level=args.log_level, format=LOG_FORMAT, stream=sys.stderr)
-    import math
+    configure_logging(args.log_level)
 
-    from common.config import load_vehicle
-    from common.transport import TransportConfig, ZenohTransport
-    from sim.config import load_sim_config
-    from sim.scenario import load_scenario
-    from sim.vehicle.config import load_vehicle_sim_config
-    from uav_agent.mavlink.errors import LinkError
+    def body(stop) -> ExitStatus:
+        from common.config import load_vehicle, parse_config, with_overrides
+        from common.transport import TransportConfig, open_transport
+        from sim.config import load_sim_config
+        from sim.scenario import load_scenario
+        from sim.vehicle.config import load_vehicle_sim_config
+        from uav_agent.mavlink.errors import LinkError
 
-    name = "copa sim vehicle"
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        print(f"{name}: --duration must be a positive number of seconds, got {args.duration}", file=sys.stderr)
-        return 2
-    try:
         scenario = load_scenario(args.scenario)
         if args.seed is not None:
-            scenario = scenario.model_copy(update={"seed": args.seed})
+            scenario = with_overrides(scenario, "--seed", seed=args.seed)
         vehicle = load_vehicle(args.vehicle)
         sim_cfg = load_sim_config(args.sim_config)
         cfg = load_vehicle_sim_config(args.config)
@@ -178,33 +167,25 @@ def run_vehicle(args: argparse.Namespace) -> int:
         if args.mavlink_listen:
             ep["listen_host"], ep["listen_port"] = args.mavlink_listen
         if args.signing_key:
-            ep["signing_key_file"] = args.signing_key
+            ep["signing_key_file"] = str(args.signing_key)
         for opt in ("start", "ugv_start"):
             if getattr(args, opt):
                 data[opt] = getattr(args, opt)
         cfg = parse_config(data, type(cfg), "the command line")
-        tcfg = None if args.no_ugv else config_from_cli(args, TransportConfig(listen=[SIM_UGV_LISTEN]))
-    except (ConfigError, ValueError) as err:
-        print(f"{name}: {err}", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    _install_stop_handlers(stop)
-    transport = None
-    if tcfg is not None:
+        transport = None
+        if not args.no_ugv:
+            tcfg = config_from_cli(args, TransportConfig(listen=[SIM_UGV_LISTEN]))
+            transport = open_transport(tcfg, identity=SIM_IDENTITY)
+        main = _import_vehicle_main()
         try:
-            transport = ZenohTransport(tcfg)
-        except Exception as err:  # noqa: BLE001 - zenoh raises ZError
-            print(f"{name}: cannot open the Zenoh session: {err}", file=sys.stderr)
-            return 3
-    main = _import_vehicle_main()
-    try:
-        return main(scenario, vehicle, sim_cfg, cfg, transport, args.robot_id, duration_s=args.duration, stop=stop)
-    except LinkError as err:  # the UDP endpoint or the signing key
-        print(f"{name}: {err}", file=sys.stderr)
-        return 3
-    finally:
-        if transport is not None:
-            transport.close()
+            return main(scenario, vehicle, sim_cfg, cfg, transport, args.robot_id, duration_s=args.duration, stop=stop)
+        except LinkError as err:  # the UDP endpoint or the signing key
+            raise NodeError(str(err), ExitStatus.TRANSPORT_ERROR) from None
+        finally:
+            if transport is not None:
+                transport.close()
+
+    return run_node("copa sim vehicle", body)
 
 
 def _import_vehicle_main():
