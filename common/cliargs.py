@@ -92,15 +92,20 @@ def output_dir(text: str) -> Path:
     return p
 
 
-def host_port(text: str) -> tuple[str, int]:
+def host_port(text: str, lowest_port: int = 1) -> tuple[str, int]:
     """HOST:PORT with a port in 1..65535."""
     host, sep, port = text.rpartition(":")
     if not sep or not host:
         raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
     p = _number(int, port)
-    if not 1 <= p <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be in 1..65535, got {port!r}")
+    if not lowest_port <= p <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be in {lowest_port}..65535, got {port!r}")
     return host, int(p)
+
+
+def bind_host_port(text: str) -> tuple[str, int]:
+    """HOST:PORT to bind, port 0 meaning any free port."""
+    return host_port(text, lowest_port=0)
 
 
 def key_chunk(text: str) -> str:

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Callable
 
 from common import cliargs
@@ -124,8 +125,8 @@ def add_vehicle(nested) -> None:
                    help="vehicle YAML (default: configs/vehicle.yaml)")
     p.add_argument("--mavlink-out", type=cliargs.host_port, metavar="HOST:PORT",
                    help="where telemetry goes (default from the config: 127.0.0.1:14540, PX4 SITL's offboard port)")
-    p.add_argument("--mavlink-listen", type=cliargs.host_port, metavar="HOST:PORT",
-                   help="UDP address the vehicle listens on (default from the config: 127.0.0.1:14580)")
+    p.add_argument("--mavlink-listen", type=cliargs.bind_host_port, metavar="HOST:PORT",
+                   help="UDP address the vehicle listens on (default from the config: 127.0.0.1:14580; port 0 = any)")
     p.add_argument("--signing-key", type=cliargs.existing_file, metavar="FILE",
                    help="MAVLink 2 signing key file (mode 0600; default: signing off)")
     p.add_argument("--start", choices=("ground", "air"), help="ground: disarmed on the ground (default); air: the "

@@ -127,6 +127,26 @@ class _AngleHistory:
         return (1.0 - w) * self.a[i - 1] + w * self.a[i]
 
 
+def make_pipeline(controller: Controller, vehicle, perception: Perception | str, period_s: float,
+                  ugv_history_s: float = 1.0, perception_cfg=None, estimator_cfg=None) -> UAVPipeline:
+    """The pipeline with its parts for ``perception``: for ``tags`` the bundle detector
+    (``perception_cfg``: a ``PerceptionConfig``, default configs/perception.yaml, with its
+    calibration and bundle files) and the relative-state estimator (``estimator_cfg``, default
+    configs/estimator.yaml). ``period_s``: the control period (s) the setpoint sanitizer uses."""
+    perception = Perception(perception)
+    limits = SetpointLimits.from_vehicle(vehicle, period_s)
+    if perception is Perception.TRUTH:
+        return UAVPipeline(controller, perception, limits, ugv_history_s)
+    from uav_agent.estimation import RelativeStateEstimator, load_estimator_config
+    from uav_agent.perception.detector import BundleDetector
+    from uav_agent.perception.setup import load_perception
+
+    parts = load_perception(perception_cfg)
+    detector = BundleDetector(parts.bundle, parts.calibration, parts.config)
+    estimator = RelativeStateEstimator(estimator_cfg or load_estimator_config(), vehicle)
+    return UAVPipeline(controller, perception, limits, ugv_history_s, detector=detector, estimator=estimator)
+
+
 class UAVPipeline:
     """perception -> estimator -> predictor -> controller (see the module docstring).
 
@@ -164,6 +184,7 @@ class UAVPipeline:
             self.last_command: Command | None = None  # as sent (sanitized)
             self.last_raw_command: Command | None = None  # as the controller returned it
             self.last_detection: Detection | None = None
+            self.last_estimate = None  # tags perception: the estimator's latest RelativeEstimate
 
     # ------------------------------------------------------------------ inputs
 
@@ -243,7 +264,8 @@ class UAVPipeline:
                                    float("inf") if seen is None else max(0.0, t_s - seen)))
         self.estimator.predict(t_s, self._u_last, self._psi_now())
         est = self.estimator.estimate()
-        if est is None or est.x is None:
+        self.last_estimate = est
+        if est is None or not est.valid:
             return None
         return Observation(t_s=t_s, x_rel=np.asarray(est.x, dtype=float), target_visible=bool(est.target_visible),
                            ugv_history=history, time_since_seen_s=float(est.time_since_seen_s))

@@ -29,7 +29,7 @@ from common.rate import RateLoop
 from common.transport import Transport
 from sim.config import SimConfig
 from sim.scenario import Scenario, initial_state
-from sim.ugv_node import ROLE as UGV_ROLE
+VEHICLE_ROLE = "sim_vehicle"  # liveliness role of the simulated vehicle (the ACL allows sim, sim_ugv, sim_vehicle)
 from sim.ugv_node import SimUGVNode
 from sim.vehicle.config import VehicleSimConfig
 from sim.vehicle.endpoint import MavlinkEndpoint
@@ -162,7 +162,7 @@ def main(scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, cfg: Ve
          stop: threading.Event | None = None) -> int:
     """Run the simulated vehicle (the caller owns and closes the transport); returns 0."""
     if transport is not None:
-        transport.declare_liveliness(UGV_ROLE, robot_id)
+        transport.declare_liveliness(VEHICLE_ROLE, robot_id)
     node = SimVehicleNode(scenario, vehicle, sim_cfg, cfg, transport, robot_id)
     ep = cfg.endpoint
     log.info("sim vehicle: MAVLink on udp %s:%d -> %s:%d (system %d%s), start %s, scenario %s (%.0f s)%s",

@@ -56,6 +56,7 @@ KIND_OF_TYPE = {
     "identity": "identity",
     "_identity_spec": "identity",
     "host_port": "host_port",
+    "bind_host_port": "bind_host_port",
 }
 
 # (command..., option) -> kind, for options the walker cannot classify from their type
@@ -116,6 +117,7 @@ def bad_values(kind: str, action: argparse.Action, scratch: Path) -> list[str]:
         "endpoint": ["nonsense", "tls/127.0.0.1:99999"],
         "identity": ["pilot:p1", "ugv"],
         "host_port": ["nohost", "h:0"],
+        "bind_host_port": ["nohost", "h:70000"],
     }[kind]
 
 
@@ -126,7 +128,7 @@ def valid_value(kind: str | None, action: argparse.Action, scratch: Path) -> str
     return {
         "input_file": "configs/scenarios/random.yaml", "input_dir": str(scratch), "output_file": str(scratch / "o.out"),
         "output_dir": str(scratch / "out-dir"), "id": "x1", "endpoint": "tls/127.0.0.1:7447",
-        "identity": "ugv:u1", "host_port": "127.0.0.1:1", "number": "1",
+        "identity": "ugv:u1", "host_port": "127.0.0.1:1", "bind_host_port": "127.0.0.1:0", "number": "1",
     }.get(kind or "", "1")
 
 

@@ -79,7 +79,7 @@ def test_bad_options_end_in_one_line(tmp_path, capsys):
     key.write_text("00" * 31 + "01\n")
     key.chmod(0o644)
     cases = [
-        (["sim", "vehicle", "--scenario", str(tmp_path / "missing.yaml"), "--no-ugv"], 2, "not found"),
+        (["sim", "vehicle", "--scenario", str(tmp_path / "missing.yaml"), "--no-ugv"], 2, "no such file"),
         (base + ["--duration", "-1"], 2, "--duration"),
         (base + ["--duration", "nan"], 2, "--duration"),
         (base + ["--mavlink-out", "nowhere"], 2, "HOST:PORT"),
