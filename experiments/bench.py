@@ -36,7 +36,7 @@ class _TimingRecorder:
 
 def bench_closed_loop(steps: int, vehicle_path: str, sim_path: str) -> tuple[dict, list]:
     """COPA on the demo scenario for ``steps`` controller steps; returns (figures, MPC problems seen)."""
-    from common.config import load_vehicle
+    from common.config import load_vehicle, with_overrides
     from sim.closed_loop import run_trial
     from sim.config import load_sim_config
     from sim.scenario import load_scenario
@@ -45,7 +45,7 @@ def bench_closed_loop(steps: int, vehicle_path: str, sim_path: str) -> tuple[dic
     vehicle = load_vehicle(vehicle_path)
     sim_cfg = load_sim_config(sim_path)
     sc = load_scenario("scenarios/circle_demo.yaml")
-    sc = sc.model_copy(update={"duration_s": steps / sim_cfg.rates.controller_hz})
+    sc = with_overrides(sc, "--steps", duration_s=steps / sim_cfg.rates.controller_hz)
     holder = {}
 
     def factory(ref):
@@ -67,10 +67,7 @@ def bench_closed_loop(steps: int, vehicle_path: str, sim_path: str) -> tuple[dic
 
 
 def run_bench(args) -> int:
-    skip = {s.strip() for s in args.skip.split(",") if s.strip()}
-    if args.steps < 2000:
-        print("--steps must be >= 2000", file=sys.stderr)
-        return 2
+    skip = set(args.skip) if isinstance(args.skip, (list, tuple, set)) else {s.strip() for s in str(args.skip).split(",") if s.strip()}
     cpu = pin_to_one_core()
     out: dict = {"machine": {"cpu_pinned": cpu, "cores_available": os.cpu_count(), "python": sys.version.split()[0]}}
     figures, problems = bench_closed_loop(args.steps, args.vehicle, args.sim_config)

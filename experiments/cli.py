@@ -41,8 +41,11 @@ EXTRA_OF_MODULE = {"rotorpy": "sim", "matplotlib": "sim", "rich": "sim", "optuna
 
 
 def main(argv: list[str] | None = None) -> int:
+    from common.config import ConfigError
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # for the resume hint of the experiment commands
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
@@ -50,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except ConfigError as err:  # a bad config file or override: one line naming the field
+        print(f"{parser.prog} {args.command}: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
     except ModuleNotFoundError as err:
         root = (err.name or "").split(".")[0]
         if root not in EXTRA_OF_MODULE:

@@ -1,86 +1,110 @@
-"""``copa demo``, ``copa experiment compare|figure8`` and ``copa bench`` (argparse only at this edge)."""
+"""``copa demo``, ``copa experiment compare|figure8|ablation|tune`` and ``copa bench`` (argparse only
+at this edge; every option has a validating type from ``common.cliargs`` / ``experiments.cliopts``).
+
+The experiment commands share ``--workers``/``--scheduler`` (where trials run), ``--out`` with
+``--resume``/``--force`` (finished trials are kept as they finish), ``--vehicle``, ``--sim-config``,
+``--predictor``, ``--ugv-motion`` and ``--weights``.
+"""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from experiments.runner import default_workers
+from common.cliargs import bounded, output_dir
+from experiments.cliopts import (ALL_METHODS, add_duration_option, add_executor_options, add_out_options,
+                                 add_sim_options, add_ugv_motion_option, add_weights_option, config_file, method_name,
+                                 methods_list, seed_value, trial_count)
 
-ALL_METHODS = "copa,coni,coni-poi,coni-pid"
+__all__ = ["register", "add_ugv_motion_option", "ALL_METHODS"]
+
+BENCH_SECTIONS = ("ipopt", "predictor", "ugv_link")
+bench_steps = bounded(int, 2000, 10_000_000, name="integer in [2000, 10000000]")
+ipopt_steps = bounded(int, 1, 100_000, name="integer in [1, 100000]")
 
 
-def _methods(text: str) -> list[str]:
-    from uav_agent.control.controllers import METHODS
-
-    names = [m.strip() for m in text.split(",") if m.strip()]
-    bad = [m for m in names if m not in METHODS]
+def _bench_sections(text: str) -> list[str]:
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [s for s in names if s not in BENCH_SECTIONS]
     if bad:
-        raise argparse.ArgumentTypeError(f"unknown method(s) {bad}; choose from {sorted(METHODS)}")
+        raise argparse.ArgumentTypeError(f"unknown section(s) {bad}; choose from {list(BENCH_SECTIONS)}")
     return names
-
-
-def _add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--workers", type=int, default=default_workers(), help="parallel trial processes (default: all cores)")
-    p.add_argument("--vehicle", default="vehicle.yaml", help="vehicle config (default: configs/vehicle.yaml)")
-    p.add_argument("--sim-config", default="sim.yaml", help="simulator config (default: configs/sim.yaml)")
-    p.add_argument("--predictor", choices=("zoh", "tcn"), default="zoh", help="target-motion predictor (paper's comparison: zoh)")
-    add_ugv_motion_option(p)
-
-
-def add_ugv_motion_option(p: argparse.ArgumentParser, default: str | None = None) -> None:
-    p.add_argument("--ugv-motion", choices=("truth", "odometry"), default=default, dest="ugv_motion",
-                   help="what the UGV-motion messages carry: truth (+ noise) or the UGV agent's odometry on the "
-                        "simulated encoders" + (f" (default: {default})" if default else " (default: configs/sim.yaml)"))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     demo = sub.add_parser("demo", help="a 60 s closed-loop COPA simulation: prints a summary, writes plots")
-    demo.add_argument("--scenario", default="scenarios/circle_demo.yaml", help="scenario YAML")
-    demo.add_argument("--method", default="copa", help="controller (default: copa)")
-    demo.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder")
-    demo.add_argument("--duration", type=float, default=None, help="override the scenario duration (s)")
-    _add_common(demo)
+    demo.add_argument("--scenario", type=config_file, default="scenarios/circle_demo.yaml", metavar="FILE",
+                      help="scenario YAML (default: configs/scenarios/circle_demo.yaml)")
+    demo.add_argument("--method", type=method_name, default="copa", help="controller (default: copa)")
+    demo.add_argument("--out", type=output_dir, default=Path("out/demo"), metavar="DIR",
+                      help="output folder, overwritten (default: out/demo)")
+    add_duration_option(demo, "run")
+    add_sim_options(demo)
+    add_weights_option(demo, several=False)
     demo.set_defaults(func=_run_demo)
 
     exp = sub.add_parser("experiment", help="the paper's simulation experiments")
     exp_sub = exp.add_subparsers(dest="experiment", metavar="EXPERIMENT")
-    cmp_ = exp_sub.add_parser("compare", help="randomized UGV motion, circular tracking: the four methods on shared trials")
-    cmp_.add_argument("--trials", type=int, default=30)
-    cmp_.add_argument("--seed", type=int, default=0)
-    cmp_.add_argument("--methods", type=_methods, default=ALL_METHODS)
-    cmp_.add_argument("--scenario", default="scenarios/random.yaml", help="base scenario of the randomized trials")
-    cmp_.add_argument("--duration", type=float, default=None, help="override the trial duration (s)")
-    cmp_.add_argument("--out", type=Path, required=True)
-    _add_common(cmp_)
+    cmp_ = exp_sub.add_parser("compare", help="randomized UGV motion, circular tracking: the methods on shared trials")
+    cmp_.add_argument("--trials", type=trial_count, default=30, metavar="N",
+                      help="shared randomized trials, each flown by every method (count, default: 30)")
+    cmp_.add_argument("--seed", type=seed_value, default=0,
+                      help="experiment seed: trial j's scenario seed derives from (seed, j) (integer >= 0, default: 0)")
+    cmp_.add_argument("--methods", type=methods_list, default=ALL_METHODS.split(","), metavar="M[,M...]",
+                      help=f"methods to fly (default: {ALL_METHODS})")
+    cmp_.add_argument("--scenario", type=config_file, default="scenarios/random.yaml", metavar="FILE",
+                      help="base scenario of the randomized trials (default: configs/scenarios/random.yaml)")
+    add_duration_option(cmp_)
+    add_out_options(cmp_)
+    add_executor_options(cmp_)
+    add_sim_options(cmp_)
+    add_weights_option(cmp_)
     cmp_.set_defaults(func=_run_compare)
 
     f8 = exp_sub.add_parser("figure8", help="Standard/Eccentric Figure-8 x Small/Medium/Large x methods (the paper's table)")
-    f8.add_argument("--methods", type=_methods, default=ALL_METHODS)
-    f8.add_argument("--scenario", default="scenarios/figure8.yaml", help="base figure-8 scenario (UGV motion)")
-    f8.add_argument("--duration", type=float, default=None, help="override the trial duration (s)")
-    f8.add_argument("--out", type=Path, required=True)
-    _add_common(f8)
+    f8.add_argument("--methods", type=methods_list, default=ALL_METHODS.split(","), metavar="M[,M...]",
+                    help=f"methods to fly (default: {ALL_METHODS})")
+    f8.add_argument("--scenario", type=config_file, default="scenarios/figure8.yaml", metavar="FILE",
+                    help="base figure-8 scenario, its UGV motion (default: configs/scenarios/figure8.yaml)")
+    add_duration_option(f8)
+    add_out_options(f8)
+    add_executor_options(f8)
+    add_sim_options(f8)
+    add_weights_option(f8)
     f8.set_defaults(func=_run_figure8)
+
     from experiments.ablation import register_ablation
+    from experiments.tuning.command import register_tune
 
     register_ablation(exp_sub)
+    register_tune(exp_sub)
     exp.set_defaults(func=lambda a: (exp.print_help(), 2)[1])
 
     bench = sub.add_parser("bench", help="timing benchmarks (MPC step, IPOPT reference, sim real-time factor, ...)")
-    bench.add_argument("--json", action="store_true", help="print one JSON object")
-    bench.add_argument("--steps", type=int, default=3000, help="closed-loop MPC steps to time (>= 2000)")
-    bench.add_argument("--ipopt-steps", type=int, default=200, help="IPOPT steps to time")
-    bench.add_argument("--skip", default="", help="comma-separated sections to skip (ipopt, predictor, ugv_link)")
-    bench.add_argument("--vehicle", default="vehicle.yaml")
-    bench.add_argument("--sim-config", default="sim.yaml")
+    bench.add_argument("--json", action="store_true", help="print one JSON object (default: one line per figure)")
+    bench.add_argument("--steps", type=bench_steps, default=3000, metavar="N",
+                       help="closed-loop MPC steps to time (count >= 2000, default: 3000)")
+    bench.add_argument("--ipopt-steps", type=ipopt_steps, default=200, metavar="N",
+                       help="IPOPT steps to time (count, default: 200)")
+    bench.add_argument("--skip", type=_bench_sections, default=[], metavar="S[,S...]",
+                       help=f"sections to skip, comma-separated from {','.join(BENCH_SECTIONS)} (default: none)")
+    bench.add_argument("--vehicle", type=config_file, default="vehicle.yaml", metavar="FILE",
+                       help="vehicle config YAML (default: configs/vehicle.yaml)")
+    bench.add_argument("--sim-config", type=config_file, default="sim.yaml", metavar="FILE",
+                       help="simulator config YAML (default: configs/sim.yaml)")
     bench.set_defaults(func=_run_bench)
 
 
 def _run_demo(args) -> int:
     from experiments.demo import run_demo
+    from experiments.interrupt import Interrupted, stop_on_signals
 
-    return run_demo(args)
+    with stop_on_signals():
+        try:
+            return run_demo(args)
+        except Interrupted as stop:
+            print(f"copa demo: stopped by {stop.signame}")
+            return stop.exit_code
 
 
 def _run_compare(args) -> int:
@@ -97,5 +121,11 @@ def _run_figure8(args) -> int:
 
 def _run_bench(args) -> int:
     from experiments.bench import run_bench
+    from experiments.interrupt import Interrupted, stop_on_signals
 
-    return run_bench(args)
+    with stop_on_signals():
+        try:
+            return run_bench(args)
+        except Interrupted as stop:
+            print(f"copa bench: stopped by {stop.signame}")
+            return stop.exit_code

@@ -7,44 +7,70 @@ from pathlib import Path
 
 from common.config import load_vehicle
 from experiments import plots
+from experiments.cliopts import weights_by_method
 from experiments.paper import COMPARE, COMPARE_NOTES, METHOD_LABELS
-from experiments.runner import run_parallel
+from experiments.runner import TrialRun, experiment_command
 from experiments.summary import fmt, method_summary, write_json, write_rows_csv
-from experiments.trial import TrialJob, describe, load_base_scenario, run_job
+from experiments.trial import TrialJob, check_configs, describe, load_base_scenario, run_job
+
+OUTPUTS = ("summary.json", "trials.csv", "image_scatter.png", "rmse_distribution.png", "outcomes.png", "report.md")
 
 
 def build_jobs(args) -> list[TrialJob]:
+    """Trial j of every method shares scenario j (``random_trial_scenario(base, j, seed)``)."""
     from sim.scenario import random_trial_scenario
 
     base = load_base_scenario(args.scenario, args.duration)
+    weights = weights_by_method(getattr(args, "weights", None), list(args.methods))
     jobs = []
     for j in range(args.trials):
         sc = random_trial_scenario(base, j, args.seed).model_dump()
         for m in args.methods:
-            jobs.append(TrialJob(m, sc, j, args.vehicle, args.sim_config, predictor=args.predictor, ugv_motion=args.ugv_motion))
+            jobs.append(TrialJob(m, sc, j, args.vehicle, args.sim_config, predictor=args.predictor,
+                                 ugv_motion=args.ugv_motion, mpc=weights.get(m)))
     return jobs
 
 
+def job_key(job: TrialJob) -> str:
+    return f"{job.method}/{job.trial:04d}"
+
+
+def options(args) -> dict:
+    """What decides compare's results (run.json; --resume names the ones that changed)."""
+    return {"trials": args.trials, "seed": args.seed, "methods": list(args.methods), "scenario": args.scenario,
+            "duration": args.duration, "vehicle": args.vehicle, "sim_config": args.sim_config,
+            "predictor": args.predictor, "ugv_motion": args.ugv_motion,
+            "weights": {w.method: str(w.path) for w in (getattr(args, "weights", None) or [])}}
+
+
+@experiment_command("compare")
 def run_compare(args) -> int:
     methods = list(args.methods)
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    check_configs(args.vehicle, args.sim_config, args.ugv_motion)
     jobs = build_jobs(args)
     t0 = time.perf_counter()
-    rows = run_parallel(run_job, jobs, args.workers, f"compare ({args.trials} trials x {len(methods)} methods)", describe)
-    wall = time.perf_counter() - t0
-    summary = {"methods": {m: method_summary([r for r in rows if r["method"] == m]) for m in methods}}
-    summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario), "workers": args.workers, "wall_s": wall,
-                         "predictor": args.predictor, "ugv_motion": args.ugv_motion or "configs/sim.yaml"}
-    write_json(out / "summary.json", summary)
-    write_rows_csv(out / "trials.csv", rows)
-    cam = load_vehicle(args.vehicle).camera
-    plots.image_scatter({m: _uv(rows, m) for m in methods}, cam.u_max_px, cam.v_max_px, out / "image_scatter.png")
-    plots.rmse_distribution(rows, methods, out / "rmse_distribution.png")
-    plots.outcome_bars(summary["methods"], methods, out / "outcomes.png")
-    (out / "report.md").write_text(report(summary, methods, args))
+    with TrialRun(args, "compare", options(args), OUTPUTS) as run:
+        rows = run.run(run_job, jobs, [job_key(j) for j in jobs],
+                       f"compare ({args.trials} trials x {len(methods)} methods)", describe)
+        wall = time.perf_counter() - t0
+        summary = {"methods": {m: method_summary([r for r in rows if r["method"] == m]) for m in methods}}
+        summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario),
+                             "workers": None if args.scheduler else args.workers, "scheduler": args.scheduler,
+                             "wall_s": wall, "predictor": args.predictor,
+                             "ugv_motion": args.ugv_motion or "configs/sim.yaml",
+                             "weights": options(args)["weights"] or "configs/mpc",
+                             "trial_wall_s_sum": float(sum(r.get("wall_s") or 0.0 for r in rows))}
+        write_json(out / "summary.json", summary)
+        write_rows_csv(out / "trials.csv", rows)
+        cam = load_vehicle(args.vehicle).camera
+        plots.image_scatter({m: _uv(rows, m) for m in methods}, cam.u_max_px, cam.v_max_px, out / "image_scatter.png")
+        plots.rmse_distribution(rows, methods, out / "rmse_distribution.png")
+        plots.outcome_bars(summary["methods"], methods, out / "outcomes.png")
+        (out / "report.md").write_text(report(summary, methods, args))
     print((out / "report.md").read_text())
-    print(f"wrote {out}/summary.json, trials.csv, image_scatter.png, rmse_distribution.png, outcomes.png, report.md")
+    print(f"wrote {out}/summary.json, trials.csv, trials.jsonl, image_scatter.png, rmse_distribution.png, "
+          "outcomes.png, report.md")
     return 0
 
 
@@ -61,7 +87,8 @@ def report(summary: dict, methods: list[str], args) -> str:
         "# Comparison under randomized UGV motion (circular relative tracking)",
         "",
         f"{cfg['trials']} shared trials (seed {cfg['seed']}, scenario `{cfg['scenario']}`), "
-        f"wall time {cfg['wall_s']:.0f} s with {cfg['workers']} workers. "
+        f"wall time {cfg['wall_s']:.0f} s with {_where(cfg)} (the trials' own wall times add up to "
+        f"{cfg.get('trial_wall_s_sum', float('nan')):.0f} s). "
         "Paper: Gazebo + PX4 SITL, 30 trials; here: RotorPy plant (see README).",
         "",
         "| method | successes | Out-of-FOV | Out-of-Range | RMSE (m) | visibility | median px | mean px | paper successes | paper median px |",
@@ -80,9 +107,20 @@ def report(summary: dict, methods: list[str], args) -> str:
         "RMSE excludes Out-of-Range trials (as the paper); image distances pool all visible frames;",
         "'failed' trials (the UAV crashed or a state went non-finite) count in none of the three columns.",
         *COMPARE_NOTES,
-        "Weights: `configs/mpc/*.yaml` (hand-tuned; see the comments there).",
+        _weights_line(cfg.get("weights")),
         "",
         "Figures: `image_scatter.png`, `rmse_distribution.png`, `outcomes.png`.",
         "",
     ]
     return "\n".join(lines)
+
+
+def _where(cfg: dict) -> str:
+    return f"the Dask cluster {cfg['scheduler']}" if cfg.get("scheduler") else f"{cfg['workers']} workers"
+
+
+def _weights_line(weights) -> str:
+    if not weights or weights == "configs/mpc":
+        return "Weights: `configs/mpc/*.yaml` (hand-tuned; see the comments there)."
+    given = ", ".join(f"{m}: `{p}`" for m, p in weights.items())
+    return f"Weights: {given}; the other methods `configs/mpc/*.yaml`."

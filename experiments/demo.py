@@ -26,9 +26,15 @@ def run_demo(args) -> int:
 
     from experiments.progress import sim_progress
 
+    from experiments.cliopts import weights_by_method
+    from uav_agent.control.config import MPCConfig
+
+    weights = weights_by_method(getattr(args, "weights", None), [args.method])
+    cfg = MPCConfig.model_validate(weights[args.method]) if args.method in weights else None
     with sim_progress(f"{args.method} on {scenario.name}", scenario.duration_s) as on_step:
         result = run_trial(
-            scenario, controller_factory(args.method, vehicle, args.predictor), vehicle, sim_cfg, record=True, progress=on_step
+            scenario, controller_factory(args.method, vehicle, args.predictor, cfg=cfg), vehicle, sim_cfg, record=True,
+            progress=on_step,
         )
     m = result.metrics
     table = Table(title=f"{args.method} on '{scenario.name}' ({m.duration_s:.1f} s simulated)")

@@ -6,28 +6,42 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from experiments.cliopts import weights_by_method
 from experiments.paper import FIGURE8, METHOD_LABELS
-from experiments.runner import run_parallel
+from experiments.runner import TrialRun, experiment_command
 from experiments.summary import fmt, write_json
-from experiments.trial import TrialJob, describe, load_base_scenario, run_job
+from experiments.trial import TrialJob, check_configs, describe, load_base_scenario, run_job
 
 SHAPES = ("standard", "eccentric")
 SCALES = ("small", "medium", "large")
+OUTPUTS = ("summary.json", "report.md")
 
 
 def build_jobs(args) -> list[TrialJob]:
     from sim.scenario import figure8_variant
 
     base = load_base_scenario(args.scenario, args.duration)
+    weights = weights_by_method(getattr(args, "weights", None), list(args.methods))
     jobs = []
     i = 0
     for shape in SHAPES:
         for scale in SCALES:
             sc = figure8_variant(base, shape, scale).model_dump()
             for m in args.methods:
-                jobs.append(TrialJob(m, sc, i, args.vehicle, args.sim_config, keep_uv=False, tag=f"{shape}/{scale}", predictor=args.predictor, ugv_motion=args.ugv_motion))
+                jobs.append(TrialJob(m, sc, i, args.vehicle, args.sim_config, keep_uv=False, tag=f"{shape}/{scale}",
+                                     predictor=args.predictor, ugv_motion=args.ugv_motion, mpc=weights.get(m)))
             i += 1
     return jobs
+
+
+def job_key(job: TrialJob) -> str:
+    return f"{job.method}/{job.tag}"
+
+
+def options(args) -> dict:
+    return {"methods": list(args.methods), "scenario": args.scenario, "duration": args.duration,
+            "vehicle": args.vehicle, "sim_config": args.sim_config, "predictor": args.predictor,
+            "ugv_motion": args.ugv_motion, "weights": {w.method: str(w.path) for w in (getattr(args, "weights", None) or [])}}
 
 
 def cell(row: dict) -> dict:
@@ -46,15 +60,20 @@ def cell(row: dict) -> dict:
     }
 
 
+@experiment_command("figure8")
 def run_figure8(args) -> int:
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    check_configs(args.vehicle, args.sim_config, args.ugv_motion)
     jobs = build_jobs(args)
     t0 = time.perf_counter()
-    rows = run_parallel(run_job, jobs, args.workers, f"figure-8 (6 cells x {len(args.methods)} methods)", describe)
-    summary = {"cells": [cell(r) for r in rows], "config": {"scenario": str(args.scenario), "wall_s": time.perf_counter() - t0}}
-    write_json(out / "summary.json", summary)
-    (out / "report.md").write_text(report(summary["cells"], list(args.methods)))
+    with TrialRun(args, "figure8", options(args), OUTPUTS) as run:
+        rows = run.run(run_job, jobs, [job_key(j) for j in jobs], f"figure-8 (6 cells x {len(args.methods)} methods)",
+                       describe)
+        summary = {"cells": [cell(r) for r in rows],
+                   "config": {"scenario": str(args.scenario), "wall_s": time.perf_counter() - t0,
+                              "weights": options(args)["weights"] or "configs/mpc"}}
+        write_json(out / "summary.json", summary)
+        (out / "report.md").write_text(report(summary["cells"], list(args.methods)))
     print((out / "report.md").read_text())
     print(f"wrote {out}/summary.json, report.md")
     return 0

@@ -21,19 +21,32 @@ class TrialJob:
     tag: str = ""  # free label carried into the row (e.g. figure-8 cell)
     predictor: str = "zoh"  # target-motion predictor: 'zoh' | 'tcn'
     ugv_motion: str | None = None  # 'truth' | 'odometry' overrides the sim config's ugv_motion.source
+    mpc: dict | None = None  # an MPCConfig dump (--weights, a tuning trial); None: configs/mpc/<method>.yaml
+
+
+def check_configs(vehicle_path: str, sim_path: str, ugv_motion: str | None = None) -> None:
+    """Load the configs a job names, here, before any trial runs (a bad file: ConfigError naming
+    the field, not an error in every worker)."""
+    from common.config import load_vehicle
+    from sim.config import load_sim_config
+
+    load_vehicle(vehicle_path)
+    load_sim_config(sim_path, ugv_motion)
 
 
 def load_base_scenario(path, duration_s: float | None = None):
-    """The experiment's base scenario (``sim.scenario.Scenario``), with an optional duration override (s)."""
+    """The experiment's base scenario (``sim.scenario.Scenario``), with an optional duration
+    override (s) validated like the file (``common.config.with_overrides``)."""
+    from common.config import with_overrides
     from sim.scenario import load_scenario
 
     base = load_scenario(path)
-    return base if duration_s is None else base.model_copy(update={"duration_s": float(duration_s)})
+    return base if duration_s is None else with_overrides(base, "--duration", duration_s=float(duration_s))
 
 
-def controller_factory(method: str, vehicle, predictor: str = "zoh", model_path: str | None = None, **kwargs):
+def controller_factory(method: str, vehicle, predictor: str = "zoh", model_path: str | None = None, cfg=None, **kwargs):
     """factory(reference) -> Controller for ``sim.closed_loop.run_trial``; ``model_path``: a TCN
-    checkpoint other than the shipped one."""
+    checkpoint other than the shipped one; ``cfg``: an MPCConfig instead of configs/mpc/<method>.yaml."""
     from uav_agent.control.controllers import make_controller
 
     from uav_agent.prediction.factory import PredictorChoice
@@ -41,23 +54,27 @@ def controller_factory(method: str, vehicle, predictor: str = "zoh", model_path:
     choice = PredictorChoice(kind=predictor, model=None if model_path is None else str(model_path))
 
     def factory(reference):
-        return make_controller(method, reference, vehicle, predictor=choice.build(), **kwargs)
+        return make_controller(method, reference, vehicle, predictor=choice.build(), cfg=cfg, **kwargs)
 
     return factory
 
 
 def simulate(job, record: bool, model_path: str | None = None):
     """(vehicle, scenario, ``sim.closed_loop.TrialResult``) of a job's trial: the job's configs,
-    its UGV-motion source, ``job.method`` with ``job.predictor`` (a TrialJob or an AblationJob)."""
+    its UGV-motion source, ``job.method`` with ``job.predictor`` and the job's MPC config
+    (``job.mpc``, if it has one; a TrialJob or an AblationJob)."""
     from common.config import load_vehicle
     from sim.closed_loop import run_trial
     from sim.config import load_sim_config
     from sim.scenario import Scenario
+    from uav_agent.control.config import MPCConfig
 
     vehicle = load_vehicle(job.vehicle_path)
     sim_cfg = load_sim_config(job.sim_path, job.ugv_motion)
     scenario = Scenario.model_validate(job.scenario)
-    factory = controller_factory(job.method, vehicle, job.predictor, model_path=model_path)
+    mpc = getattr(job, "mpc", None)
+    cfg = None if mpc is None else MPCConfig.model_validate(mpc)
+    factory = controller_factory(job.method, vehicle, job.predictor, model_path=model_path, cfg=cfg)
     return vehicle, scenario, run_trial(scenario, factory, vehicle, sim_cfg, record=record)
 
 
