@@ -137,8 +137,8 @@ def add_executor_options(p: argparse.ArgumentParser) -> None:
     from experiments.runner import default_workers
 
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--workers", type=worker_count, default=default_workers(), metavar="N",
-                   help=f"local trial processes (count, default: all cores = {default_workers()}; 1 runs in this process)")
+    g.add_argument("--workers", type=worker_count, default=None, metavar="N",
+                   help=f"local trial processes (count, default: all cores = {default_workers()})")
     g.add_argument("--scheduler", type=scheduler_address, default=None, metavar="tcp://HOST:PORT",
                    help="run the trials on this Dask scheduler's workers instead (default: none, local processes; "
                         "see deploy/README.md)")

@@ -9,7 +9,7 @@ from common.config import load_vehicle
 from experiments import plots
 from experiments.cliopts import weights_by_method
 from experiments.paper import COMPARE, COMPARE_NOTES, METHOD_LABELS
-from experiments.runner import TrialRun, experiment_command
+from experiments.runner import TrialRun, experiment_command, workers_of
 from experiments.summary import fmt, method_summary, write_json, write_rows_csv
 from experiments.trial import TrialJob, check_configs, describe, load_base_scenario, run_job
 
@@ -56,7 +56,7 @@ def run_compare(args) -> int:
         wall = time.perf_counter() - t0
         summary = {"methods": {m: method_summary([r for r in rows if r["method"] == m]) for m in methods}}
         summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario),
-                             "workers": None if args.scheduler else args.workers, "scheduler": args.scheduler,
+                             "workers": workers_of(args), "scheduler": args.scheduler,
                              "wall_s": wall, "predictor": args.predictor,
                              "ugv_motion": args.ugv_motion or "configs/sim.yaml",
                              "weights": options(args)["weights"] or "configs/mpc",

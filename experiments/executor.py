@@ -13,8 +13,9 @@ given their job, so where a job runs does not change its row.
   (killed, out of memory) loses only the job it was running, which goes back to the queue (after
   ``MAX_JOB_DEATHS`` deaths on the same job it is reported as an error); a new worker replaces it.
   ``shutdown(cancel=True)`` kills the workers at once, so a long trial never delays a stop.
-- ``InlineExecutor`` (workers == 1): jobs run in the calling process inside ``poll``; a stop
-  signal interrupts the running trial (``experiments.interrupt``).
+- ``InlineExecutor``: jobs run in the calling process inside ``poll`` (for debugging and tests;
+  the commands use a process even for one worker, since a trial blocked in C code cannot be
+  interrupted in-process).
 - ``DaskExecutor``: a ``distributed.Client`` on an existing scheduler. The scheduler reschedules
   the tasks of a worker it loses (Dask's ``allowed-failures``, default 3). ``shutdown(cancel=True)``
   cancels every task of this run; a task already running on a worker thread finishes there in
@@ -394,13 +395,18 @@ class DaskExecutor(Executor):
             self.client.close(timeout=2)
 
 
+def default_workers() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def open_executor(workers: int | None = None, scheduler: str | None = None, jobs: int | None = None) -> Executor:
     """The executor of a command's ``--workers`` / ``--scheduler``: Dask when a scheduler address
-    is given; else a local pool of ``workers`` processes (at most ``jobs`` of them), or this
-    process when that is 1."""
+    is given; else a local pool of ``workers`` processes (at most ``jobs`` of them). One worker is
+    a process too: a trial blocked in C (a solver set-up, a compiler run) cannot delay a stop."""
     if scheduler:
         return DaskExecutor(scheduler)
-    n = int(workers or 1)
+    n = int(workers) if workers else default_workers()
     if jobs is not None:
         n = max(1, min(n, int(jobs)))
-    return InlineExecutor() if n == 1 else LocalExecutor(n)
+    return LocalExecutor(n)

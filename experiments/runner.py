@@ -21,7 +21,6 @@ unreachable scheduler, a trial that raised: one line, exit 2 (1 for a trial's ex
 from __future__ import annotations
 
 import functools
-import os
 import shlex
 import sys
 from pathlib import Path
@@ -29,7 +28,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 from common.config import ConfigError
 from experiments.cliopts import UsageError
-from experiments.executor import ExecutorError, open_executor
+from experiments.executor import ExecutorError, default_workers, open_executor
 from experiments.interrupt import Interrupted, stop_on_signals
 from experiments.store import (OutError, ResultStore, has_results, job_fingerprint, option_changes, read_run_file,
                                stored_count, write_run_file)
@@ -38,8 +37,11 @@ POLL_S = 0.2  # longest wait between checks for a stop signal
 ERROR_FILE = "error.txt"
 
 
-def default_workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+def workers_of(args) -> int | None:
+    """The local worker count a command runs with (None on a Dask cluster)."""
+    if getattr(args, "scheduler", None):
+        return None
+    return getattr(args, "workers", None) or default_workers()
 
 
 class TrialFailed(RuntimeError):

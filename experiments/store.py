@@ -42,7 +42,7 @@ class OutError(ValueError):
 
 
 def _is_array(v) -> bool:
-    return type(v).__module__ == "numpy" and hasattr(v, "shape") and hasattr(v, "dtype")
+    return type(v).__module__ == "numpy" and type(v).__name__ == "ndarray"  # not numpy scalars
 
 
 def _plain(v):

@@ -12,7 +12,7 @@ import numpy as np
 from common.cliargs import existing_file
 from experiments.ablation.jobs import build_jobs, describe, job_key, run_ablation_job
 from experiments.ablation.stats import event_exceedance, paired_events, summarize
-from experiments.runner import TrialRun, experiment_command
+from experiments.runner import TrialRun, experiment_command, workers_of
 
 OUTPUTS = ("summary.json", "trials.csv", "events.csv", "ablation_panels.png", "transition.png", "report.md")
 
@@ -73,7 +73,7 @@ def run_ablation(args) -> int:
         summary["events"] = len(events)
         trial_wall = float(np.nanmean([r["wall_s"] for r in rows]))
         summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario),
-                             "duration_s": args.duration, "workers": None if args.scheduler else args.workers,
+                             "duration_s": args.duration, "workers": workers_of(args),
                              "scheduler": args.scheduler, "wall_s": wall,
                              "trial_wall_s_mean": trial_wall, "model": str(args.model) if args.model else "shipped",
                              "error_window_s": args.error_window, "rate_window_s": args.rate_window,
