@@ -5,9 +5,14 @@ parser that ``uav_agent.cli`` registers (called by ``experiments.cli``)."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
+from common.cliargs import bounded, output_dir, output_file
 from uav_agent.cli import add_config_option, load_cfg
+
+minutes = bounded(float, 0.0, 100_000.0, lo_open=True, name="number in (0, 100000]")
+bootstrap_samples = bounded(int, 10, 1_000_000, name="integer in [10, 1000000]")
 
 
 def extend(sub: argparse._SubParsersAction) -> None:
@@ -15,22 +20,29 @@ def extend(sub: argparse._SubParsersAction) -> None:
     pred = sub.choices["predictor"]
     psub = next(a for a in pred._actions if isinstance(a, argparse._SubParsersAction))
     rec = psub.add_parser("record-sim", help="simulate UGV motion under randomized commands; write a motion log (CSV)")
-    rec.add_argument("--minutes", type=float, default=60.0, help="simulated minutes (default 60)")
-    rec.add_argument("--seed", type=int, default=0)
-    rec.add_argument("--out", type=Path, required=True, help="CSV file to write")
+    from experiments.cliopts import config_file, seed_value
+
+    rec.add_argument("--minutes", type=minutes, default=60.0, metavar="MIN", help="simulated minutes (min, default: 60)")
+    rec.add_argument("--seed", type=seed_value, default=0, help="seed of the commands and noise (integer >= 0, default: 0)")
+    rec.add_argument("--out", type=output_file, required=True, metavar="FILE", help="CSV file to write (required)")
     rec.add_argument("--profile", default=None,
                      help="command profile in configs/predictor.yaml record_sim.profiles (default: record_sim.default_profile)")
     add_config_option(rec)
-    rec.add_argument("--vehicle", default="vehicle.yaml", help="vehicle config (UGV geometry and envelope)")
-    rec.add_argument("--sim-config", default="sim.yaml", help="simulator config (encoder noise, rates)")
+    rec.add_argument("--vehicle", type=config_file, default="vehicle.yaml", metavar="FILE",
+                     help="vehicle config, UGV geometry and envelope (default: configs/vehicle.yaml)")
+    rec.add_argument("--sim-config", type=config_file, default="sim.yaml", metavar="FILE",
+                     help="simulator config, encoder noise and rates (default: configs/sim.yaml)")
     rec.set_defaults(func=_record_sim)
 
     ev = psub.add_parser("eval", help="E_c(h) of the TCN and ZOH on a held-out log, with block-bootstrap CIs")
-    ev.add_argument("--log", type=Path, required=True, action="append",
-                    help="held-out motion log (CSV); repeat to pool several logs")
-    ev.add_argument("--out", type=Path, required=True, help="output folder (summary.json, ec.png)")
-    ev.add_argument("--model", type=Path, default=None, help="checkpoint (default: the shipped model)")
-    ev.add_argument("--bootstrap", type=int, default=None, help="bootstrap resamples (default: eval.bootstrap_samples)")
+    ev.add_argument("--log", type=Path, required=True, action="append", metavar="FILE",
+                    help="held-out motion log (CSV); repeat to pool several logs (required; checked at the start)")
+    ev.add_argument("--out", type=output_dir, required=True, metavar="DIR",
+                    help="output folder, summary.json and ec.png (required)")
+    ev.add_argument("--model", type=Path, default=None, metavar="FILE",
+                    help="model file, .npz or .pt checkpoint (default: the shipped model; checked at the start)")
+    ev.add_argument("--bootstrap", type=bootstrap_samples, default=None, metavar="N",
+                    help="bootstrap resamples (count >= 10, default: configs/predictor.yaml eval.bootstrap_samples)")
     add_config_option(ev)
     ev.set_defaults(func=_eval)
 
@@ -41,8 +53,11 @@ def _record_sim(args) -> int:
     from sim.ugv_log import describe_log, simulate_log
 
     cfg = load_cfg(args)
-    if args.minutes <= 0:
-        raise SystemExit("--minutes must be positive")
+    name = args.profile or cfg.record_sim.default_profile
+    if name not in cfg.record_sim.profiles:
+        print(f"copa predictor record-sim: --profile: unknown profile {name!r}; {args.config} record_sim.profiles has "
+              f"{sorted(cfg.record_sim.profiles)}", file=sys.stderr)
+        return 2
     cols = simulate_log(args.minutes, args.seed, args.profile, cfg, args.vehicle, args.sim_config)
     path = write_log(args.out, cols, formats={"left_ticks": "%d", "right_ticks": "%d"})
     print(f"wrote {path}: {describe_log(cols)} (profile {args.profile or cfg.record_sim.default_profile}, seed {args.seed})")
@@ -53,6 +68,11 @@ def _eval(args) -> int:
     from uav_agent.prediction.data import LogFormatError
     from experiments.predictor_eval import run_eval
 
+    for opt, path in [("--log", p) for p in args.log] + [("--model", args.model)]:
+        if path is not None and not Path(path).is_file():
+            print(f"copa predictor eval: {opt}: {'not a file' if Path(path).exists() else 'no such file'}: {str(path)!r}",
+                  file=sys.stderr)
+            return 2
     cfg = load_cfg(args)
     try:
         summary = run_eval(args.log, args.out, args.model, cfg, bootstrap=args.bootstrap)

@@ -230,7 +230,9 @@ def interrupted_message(prog: str, args, stop: Interrupted) -> str:
     out = getattr(args, "out", None)
     lines = [f"{prog}: stopped by {stop.signame}"]
     if out is not None:
-        if hasattr(stop, "kept"):
+        if hasattr(stop, "kept_text"):
+            lines[0] += f"; {stop.kept_text}"
+        elif hasattr(stop, "kept"):
             lines[0] += f"; {stop.kept} of {stop.total} trials finished and kept in {out}"
         else:
             n = stored_count(Path(out))

@@ -212,7 +212,8 @@ def run_tune(args) -> int:
 
                     run_study(study, setup, space, args.trials, ex, store, args.parallel_trials, on_told)
         except Interrupted as stop:
-            stop.kept, stop.total = len(complete()), args.trials
+            stop.kept_text = (f"{len(complete())} of {args.trials} trials complete in study {name!r}, "
+                              f"{len(store)} finished simulations kept in {folder}")
             raise
         wall = time.perf_counter() - t0
         trials = complete()
