@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 COMMAND_MODULES = (
@@ -50,7 +51,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        if getattr(args, "stopped_by_signal", False):
+            # stopped by SIGINT/SIGTERM with its trials stored and its executor shut down: skip the
+            # interpreter's teardown of the simulator stack (~0.5 s, seconds on a loaded machine)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(rc)
+        return rc
     except KeyboardInterrupt:
         return 130
     except ConfigError as err:  # a bad config file or override: one line naming the field

@@ -104,6 +104,7 @@ def _run_demo(args) -> int:
             return run_demo(args)
         except Interrupted as stop:
             print(f"copa demo: stopped by {stop.signame}")
+            args.stopped_by_signal = True
             return stop.exit_code
 
 
@@ -128,4 +129,5 @@ def _run_bench(args) -> int:
             return run_bench(args)
         except Interrupted as stop:
             print(f"copa bench: stopped by {stop.signame}")
+            args.stopped_by_signal = True
             return stop.exit_code

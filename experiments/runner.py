@@ -207,6 +207,7 @@ def experiment_command(name: str) -> Callable:
                     return int(body(args) or 0)
                 except Interrupted as stop:
                     print(interrupted_message(prog, args, stop), file=sys.stderr, flush=True)
+                    args.stopped_by_signal = True  # experiments.cli exits at once (everything is written)
                     return stop.exit_code
                 except (OutError, ExecutorError, UsageError, ConfigError) as err:
                     print(f"{prog}: {' '.join(str(err).split())}", file=sys.stderr)

@@ -125,3 +125,41 @@ def _summary(out: Path) -> dict:
     for m in s["methods"].values():
         m.pop("controller_ms_p50")
     return s
+
+
+@pytest.mark.slow
+def test_sigterm_on_a_study_and_its_resume_to_the_exact_count(tmp_path):
+    import optuna
+    from optuna.trial import TrialState
+
+    out = tmp_path / "tune"
+    args = ["experiment", "tune", "--method", "coni", "--trials", "3", "--scenarios", "2", "--duration", "3",
+            "--workers", "1", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "experiments.cli", *args], cwd=ROOT, env=_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t_end = time.monotonic() + 120
+        while _lines(out / "coni" / "trials.jsonl") < 1 and time.monotonic() < t_end and proc.poll() is None:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the study ended before it could be stopped"
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=10)
+        stop_s = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 143 and stop_s < 2.0, (proc.returncode, stop_s, err[-1000:])
+    assert "stopped by SIGTERM" in err and "--resume" in err
+    kept = _lines(out / "coni" / "trials.jsonl")
+    storage = f"sqlite:///{out / 'study.db'}"
+    before = optuna.load_study(study_name="coni", storage=storage).trials
+    assert any(t.state == TrialState.RUNNING for t in before)  # the trial in flight when it stopped
+    r = copa(*args, "--resume")
+    assert r.returncode == 0, r.stderr[-2000:]
+    after = optuna.load_study(study_name="coni", storage=storage).trials
+    assert [(t.number, t.state) for t in after] == [(n, TrialState.COMPLETE) for n in range(3)]
+    for t in before:  # the interrupted trials were finished with their own parameters
+        assert after[t.number].params == t.params
+    assert _lines(out / "coni" / "trials.jsonl") == 3 * 2 and kept >= 1  # the kept simulations were not rerun
