@@ -43,6 +43,7 @@ EXTRA_OF_MODULE = {"rotorpy": "sim", "matplotlib": "sim", "rich": "sim", "optuna
 
 def main(argv: list[str] | None = None) -> int:
     from common.config import ConfigError
+    from experiments.cliopts import UsageError
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -61,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         return rc
     except KeyboardInterrupt:
         return 130
-    except ConfigError as err:  # a bad config file or override: one line naming the field
+    except (ConfigError, UsageError) as err:  # a bad config file or override, clashing options: one line
         print(f"{parser.prog} {args.command}: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
     except ModuleNotFoundError as err:

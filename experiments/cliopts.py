@@ -176,8 +176,9 @@ def add_duration_option(p: argparse.ArgumentParser, what: str = "trial") -> None
                    help=f"override the {what} duration (s, in (0, 86400]; default: the scenario's)")
 
 
-def add_weights_option(p: argparse.ArgumentParser, several: bool = True) -> None:
+def add_weights_option(p: argparse.ArgumentParser, several: bool = True, help: str | None = None) -> None:
     p.add_argument("--weights", type=weights_file, action="append", default=None, metavar="[METHOD=]FILE",
-                   help="MPC config YAML for a method (e.g. a tuning study's best.yaml); without METHOD= it is "
-                        "for the method its 'method:' field names" + ("; repeat for several methods" if several else "")
-                        + " (default: configs/mpc/<method>.yaml)")
+                   help=help or ("MPC config YAML for a method (e.g. a tuning study's best.yaml); without METHOD= it is "
+                                 "for the method its 'method:' field names"
+                                 + ("; repeat for several methods" if several else "")
+                                 + " (default: configs/mpc/<method>.yaml)"))

@@ -109,7 +109,6 @@ class TrialRun:
                 self.store.clear()
                 for name in self.outputs:
                     (self.out / name).unlink(missing_ok=True)
-            write_run_file(self.out, getattr(self.args, "argv", sys.argv[1:]), self.options)
         except BaseException:
             self.store.close()
             raise
@@ -133,6 +132,7 @@ class TrialRun:
             why = "; ".join(changed) if changed else "a config file it names changed"
             raise OutError(f"--resume: none of the {len(self.store)} trials in {self.out} belongs to this run ({why}); "
                            "use the same options, or --force to start over")
+        write_run_file(self.out, getattr(self.args, "argv", sys.argv[1:]), self.options)
         if self.kept:
             print(f"{self.command}: {self.kept} of {self.total} trials already in {self.out}", flush=True)
         index = {k: i for i, k in enumerate(keys)}

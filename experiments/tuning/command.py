@@ -74,7 +74,8 @@ def register_tune(exp_sub: argparse._SubParsersAction) -> None:
     add_out_options(p, "study, its simulations and report")
     add_executor_options(p)
     add_sim_options(p)
-    add_weights_option(p, several=False)
+    add_weights_option(p, several=False, help="base MPC config YAML of the method: its values centre the search ranges "
+                       "and it is trial 0; the other fields stay as in it (default: configs/mpc/<method>.yaml)")
     p.set_defaults(func=run_tune)
 
 

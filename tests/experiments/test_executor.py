@@ -102,3 +102,28 @@ def test_fingerprint_follows_job_fields_and_file_contents(tmp_path):
     assert a != job_fingerprint(run_job, TrialJob("copa", {"seed": 2}, 0, str(cfg)), [str(cfg)])
     cfg.write_text("quadrotor: {mass_kg: 2.5}\n")
     assert a != job_fingerprint(run_job, job, [job.vehicle_path])
+
+
+def test_trial_run_refuses_resumes_and_forces(tmp_path, capsys):
+    from argparse import Namespace
+
+    from experiments.runner import TrialRun
+
+    args = Namespace(out=tmp_path, workers=1, scheduler=None, resume=False, force=False, argv=["experiment", "x"])
+    jobs = [(("k", i),) for i in range(3)]  # dict(job) -> {"k": i}: a real job run in a worker process
+    keys = ["a", "b", "c"]
+    with TrialRun(args, "x", {"n": 3}) as run:
+        assert run.run(dict, jobs, keys, "t") == [{"k": 0}, {"k": 1}, {"k": 2}]
+    with pytest.raises(OutError, match="already holds results .3 trials.*--resume.*--force"):
+        TrialRun(args, "x", {"n": 3}).__enter__()
+    args.resume = True
+    with TrialRun(args, "x", {"n": 3}) as run:
+        assert run.run(dict, jobs[:2] + [(("k", 9),)], keys, "t") == [{"k": 0}, {"k": 1}, {"k": 9}]
+        assert run.kept == 3  # two reused, the changed one ran again
+    with pytest.raises(OutError, match=r"none of the 3 trials .*n: 3 -> 4"):
+        with TrialRun(args, "x", {"n": 4}) as run:
+            run.run(dict, [(("k", 7),)], ["d"], "t")
+    args.resume, args.force = False, True
+    with TrialRun(args, "x", {"n": 1}) as run:
+        assert run.run(dict, [(("k", 5),)], ["a"], "t") == [{"k": 5}]
+    assert ResultStore(tmp_path).open().keys() == ["a"]
