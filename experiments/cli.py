@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 COMMAND_MODULES = (
@@ -42,15 +43,29 @@ EXTRA_OF_MODULE = {"rotorpy": "sim", "matplotlib": "sim", "rich": "sim", "optuna
 
 
 def main(argv: list[str] | None = None) -> int:
+    from common.config import ConfigError
+    from experiments.cliopts import UsageError
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # for the resume hint of the experiment commands
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        if getattr(args, "stopped_by_signal", False):
+            # stopped by SIGINT/SIGTERM with its trials stored and its executor shut down: skip the
+            # interpreter's teardown of the simulator stack (~0.5 s, seconds on a loaded machine)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(rc)
+        return rc
     except KeyboardInterrupt:
         return 130
+    except (ConfigError, UsageError) as err:  # a bad config file or override, clashing options: one line
+        print(f"{parser.prog} {args.command}: {' '.join(str(err).split())}", file=sys.stderr)
+        return 2
     except ModuleNotFoundError as err:
         root = (err.name or "").split(".")[0]
         if root not in EXTRA_OF_MODULE:
