@@ -142,7 +142,9 @@ class TrialRun:
                                 total=self.total, done=self.kept,
                                 on_row=lambda key, job, row: self._stored(key, row, prints[index[key]]))
         except Interrupted as stop:
-            stop.kept, stop.total = self.kept, self.total
+            # count what the store holds: a stop may land between a row's write and the counter
+            stop.kept = sum(1 for k, p in zip(keys, prints) if self.store.finished(k, p))
+            stop.total = self.total
             raise
         return [self.store.row(k) for k in keys]
 

@@ -36,12 +36,7 @@ pytestmark = pytest.mark.timeout(180)
 CASE_TIMEOUT_S = 20.0  # a bad value that is accepted starts the command: killed after this
 PARALLEL = 2
 
-XFAIL_COMMANDS: dict[tuple[str, ...], str] = {
-    cmd: "experiments/ commands: validated by the experiments helper's branch in parallel; "
-         "the lead removes this entry at merge"
-    for cmd in (("demo",), ("experiment", "compare"), ("experiment", "figure8"), ("experiment", "ablation"),
-                ("bench",), ("predictor", "record-sim"), ("predictor", "eval"))
-}
+XFAIL_COMMANDS: dict[tuple[str, ...], str] = {}  # commands walked but not yet validated (none)
 
 # argparse types (by __qualname__) -> kind
 KIND_OF_TYPE = {
@@ -57,11 +52,24 @@ KIND_OF_TYPE = {
     "_identity_spec": "identity",
     "host_port": "host_port",
     "bind_host_port": "bind_host_port",
+    # experiments' own types (experiments/cliopts.py)
+    "method_name": "method",
+    "methods_list": "methods",
+    "weights_file": "weights",
+    "scheduler_address": "scheduler",
+    "study_name": "study",
+    "storage_url": "storage",
+    "_bench_sections": "bench_sections",
 }
 
 # (command..., option) -> kind, for options the walker cannot classify from their type
 # ("text": any string is a valid value, nothing to walk)
-DECLARED: dict[tuple[str, ...], str] = {}
+DECLARED: dict[tuple[str, ...], str] = {
+    # checked when the command starts (against the config's profiles / the file system)
+    ("predictor", "record-sim", "--profile"): "profile",
+    ("predictor", "eval", "--log"): "input_file",
+    ("predictor", "eval", "--model"): "input_file",
+}
 
 NUMBER_CANDIDATES = ["-1", "0", "nan", "inf", "text"]
 
@@ -118,6 +126,14 @@ def bad_values(kind: str, action: argparse.Action, scratch: Path) -> list[str]:
         "identity": ["pilot:p1", "ugv"],
         "host_port": ["nohost", "h:0"],
         "bind_host_port": ["nohost", "h:70000"],
+        "method": ["bogus-method"],
+        "methods": ["copa,bogus-method", ""],
+        "weights": [missing, "bogus-method=configs/mpc/copa.yaml"],
+        "scheduler": ["nonsense", "tcp://127.0.0.1:0"],
+        "study": ["a/b c"],
+        "storage": ["ftp://nowhere/x"],
+        "bench_sections": ["bogus-section"],
+        "profile": ["bogus-profile"],
     }[kind]
 
 
