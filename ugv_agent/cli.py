@@ -7,6 +7,7 @@ import logging
 import sys
 
 from common.config import ConfigError
+from common import telemetry
 from common.transport import add_cli_arguments, config_from_cli
 
 DEFAULT_CONFIG = "ugv.yaml"
@@ -22,6 +23,7 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: run until signalled)")
     p.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     add_cli_arguments(p)
+    telemetry.add_cli_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -33,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg = load_agent_config(args.config)
         cfg.transport = config_from_cli(args, cfg.transport)  # validated on assignment
+        cfg.telemetry = telemetry.config_from_cli(args, cfg.telemetry)
         if args.robot_id:
             cfg.robot_id = args.robot_id
     except (ConfigError, ValueError) as err:  # pydantic's ValidationError is a ValueError

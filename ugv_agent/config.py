@@ -8,6 +8,7 @@ from typing import Annotated, Union
 from pydantic import Field, PrivateAttr, field_validator
 
 from common.config import ConfigError, StrictModel, UGVConfig, load_config, load_vehicle
+from common.telemetry import TelemetryConfig
 from common.topics import check_id
 from common.transport import TransportConfig
 from ugv_agent.encoders import SerialEncoderConfig, SimEncoderConfig
@@ -23,7 +24,8 @@ class UGVAgentConfig(StrictModel):
     with the shared ``VehicleConfig`` (its ``ugv`` part gives wheel radius, track width and
     ticks per revolution), relative to this file's folder, then ``configs/``; publish_rate_hz:
     motion estimates per second; status_period_s: AgentStatus period (s); stale_after_s: the
-    estimate is flagged invalid when the newest reading is older than this (s).
+    estimate is flagged invalid when the newest reading is older than this (s); telemetry: Rerun
+    output (``common.telemetry``; off by default).
     """
 
     robot_id: str = "ugv1"
@@ -34,6 +36,7 @@ class UGVAgentConfig(StrictModel):
     encoder: EncoderSpec = SimEncoderConfig()
     odometry: OdometryConfig = OdometryConfig()
     transport: TransportConfig = TransportConfig()
+    telemetry: TelemetryConfig = TelemetryConfig()
 
     _source_dir: Path | None = PrivateAttr(None)
 

@@ -9,7 +9,9 @@ flagged invalid until the odometry is warm and whenever the newest reading is ol
 encoder payloads, which are counted and dropped, never fatal).
 
 ``main(cfg)`` wires it to Zenoh and the configured encoder driver, declares the liveliness token
-``copa/<fleet>/alive/ugv/<id>``, and runs until SIGINT/SIGTERM or ``duration_s``.
+``copa/<fleet>/alive/ugv/<id>``, and runs until SIGINT/SIGTERM or ``duration_s``. With
+``cfg.telemetry`` set (``--rerun-connect`` / ``--rrd``) it also logs the encoder readings and the
+published estimates to Rerun (``ugv_agent.telemetry``; off: no cost).
 """
 
 from __future__ import annotations
@@ -24,11 +26,13 @@ from typing import Callable
 from common.config import UGVConfig
 from common.messages import AgentStatus, UGVMotionEstimate
 from common.rate import RateLoop
+from common.telemetry import Telemetry
 from common.topics import topic
 from common.transport import Transport, ZenohTransport
 from ugv_agent.config import UGVAgentConfig
 from ugv_agent.encoders import EncoderDriver, make_driver
 from ugv_agent.odometry import DiffDriveOdometry, MotionEstimate
+from ugv_agent.telemetry import UGVTelemetry
 
 log = logging.getLogger(__name__)
 
@@ -46,7 +50,8 @@ class ExitStatus(enum.IntEnum):
 class UGVAgent:
     """One UGV's odometry node. ``transport`` and ``driver`` are passed in (Zenoh or in-memory;
     sim or serial encoders), so robot, simulation and unit tests run this same code.
-    ``wall_clock``: s, the clock the encoder stamps use (``time.time``)."""
+    ``wall_clock``: s, the clock the encoder stamps use (``time.time``). ``telemetry``: an
+    optional Rerun logger (``UGVTelemetry``)."""
 
     def __init__(
         self,
@@ -55,6 +60,7 @@ class UGVAgent:
         transport: Transport,
         driver: EncoderDriver,
         wall_clock: Callable[[], float] = time.time,
+        telemetry: UGVTelemetry | None = None,
     ):
         self.cfg = cfg
         self.transport = transport
@@ -68,13 +74,24 @@ class UGVAgent:
         self.loop: RateLoop | None = None
         self.estimate: MotionEstimate | None = None
         self.invalid_published = 0
+        self.telemetry = telemetry
 
     def step(self) -> None:
         """Fold in new readings, publish the latest estimate; the status when it is due."""
+        tele = self.telemetry
+        resets = self.odometry.resets
         for reading in self.driver.poll():
             self.estimate = self.odometry.update(reading)
+            if tele is not None:
+                tele.reading(reading.stamp_s, reading.left_ticks, reading.right_ticks)
         now = self._clock()
-        self.motion_pub.put(self._message(now))
+        msg = self._message(now)
+        self.motion_pub.put(msg)
+        if tele is not None:
+            tele.estimate(msg.stamp_s, msg.v_x, msg.a_x, msg.omega_z, msg.valid,
+                          msg.v_x_valid, msg.a_x_valid, msg.omega_z_valid)
+            if self.odometry.resets != resets:
+                tele.text(now, f"odometry reset after a gap (resets: {self.odometry.resets})", "WARN")
         if now >= self._next_status:
             self._next_status = max(self._next_status + self.cfg.status_period_s, now)
             self.publish_status(now)
@@ -149,10 +166,12 @@ def main(cfg: UGVAgentConfig, duration_s: float | None = None, stop: threading.E
         log.error("cannot open the Zenoh session: %s", err)
         return ExitStatus.TRANSPORT_ERROR
     driver = None
+    tele = Telemetry(cfg.telemetry, node=f"{ROLE}/{cfg.robot_id}")
     try:
         transport.declare_liveliness(ROLE, cfg.robot_id)
         driver = make_driver(cfg.encoder, transport, cfg.robot_id)
-        agent = UGVAgent(cfg, ugv, transport, driver)
+        agent = UGVAgent(cfg, ugv, transport, driver,
+                         telemetry=UGVTelemetry(tele, cfg.robot_id, ugv) if tele.enabled else None)
         log.info("UGV agent %s: fleet %s, %s encoders, %.0f Hz", cfg.robot_id, cfg.transport.fleet,
                  driver.name, cfg.publish_rate_hz)
         agent.run(stop=stop, duration_s=duration_s)
@@ -161,4 +180,5 @@ def main(cfg: UGVAgentConfig, duration_s: float | None = None, stop: threading.E
         if driver is not None:
             driver.close()
         transport.close()
+        tele.close()
     return ExitStatus.OK
