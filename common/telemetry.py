@@ -28,11 +28,12 @@ line up. ``time_origin_s`` comes from ``--rerun-time-origin`` / the config, else
 processes, as ``session_env()`` does). Rerun also records its own ``log_time`` (wall clock).
 
 Never stalling a control loop: a call checks the stream's rate limit (``RateLimits``, on the
-stamps), then puts a small tuple on a bounded queue (~2 us); a background thread builds the
-Rerun archetypes and logs them. When the queue is full the item is dropped and counted
-(``stats()``). The thread is needed: rr.log costs 20-160 us per call here, with tails of
-milliseconds, and blocks outright when a gRPC viewer is slow or gone (its channel fills); a
-blocked log releases the GIL, so only the telemetry thread waits.
+stamps), then puts a small tuple on a bounded queue (~4 us per call, 0.2 us when disabled, one
+core); a background thread builds the Rerun archetypes and logs them, handing the GIL back after
+each item (``GIL_YIELD_S``). When the queue is full the item is dropped and counted (``stats()``).
+The thread is needed: rr.log costs 20-160 us per call here, with tails of milliseconds, and
+blocks outright when a gRPC viewer is slow or gone (its channel fills); a blocked log releases
+the GIL, so only the telemetry thread waits.
 
 Entity paths (one scheme, the constants below; ``<id>`` is the UGV's robot id):
 
@@ -45,7 +46,7 @@ Entity paths (one scheme, the constants below; ``<id>`` is the UGV's robot id):
     sim/truth/series/..., sim/log
 
 ``build_blueprint()`` lays all of it out on one screen; ``merge_recordings()`` merges the
-processes' .rrd files into one (``rerun rrd merge``); ``start_rerun_server()`` starts a
+processes' .rrd files into one (``rerun rrd optimize``); ``start_rerun_server()`` starts a
 loopback gRPC server (optionally saving everything it receives to one file).
 """
 
@@ -79,6 +80,8 @@ ENV_RECORDING_ID = "COPA_RERUN_RECORDING_ID"
 ENV_TIME_ORIGIN = "COPA_RERUN_TIME_ORIGIN_S"
 URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 LOOPBACK = "127.0.0.1"
+LIVE_BATCH_S = 0.2  # rerun's default chunk batching period
+FILE_BATCH_S = 1.0
 
 # --------------------------------------------------------------------------------------------
 # Entity paths (written once; the agents' loggers use these)
@@ -161,6 +164,8 @@ class TelemetryConfig(StrictModel):
     the first stamp. queue_size: items waiting for the logging thread (more are dropped).
     image_jpeg_quality: JPEG-compress camera images (1-100; None: raw pixels, ~300 kB per
     640x480 frame). flush_timeout_s: the longest ``close()`` waits for data to leave (s).
+    batch_s: the SDK's chunk batching period (s); None: 0.2 with a viewer (latency), 1.0 to a
+    file alone (fewer, larger chunks load faster).
     send_blueprint: send ``build_blueprint()`` as the active layout. ugv_ids: the UGVs the
     blueprint lays out.
     """
@@ -174,6 +179,7 @@ class TelemetryConfig(StrictModel):
     queue_size: int = Field(1024, ge=8, le=1_000_000)
     image_jpeg_quality: int | None = Field(80, ge=1, le=100)
     flush_timeout_s: float = Field(2.0, gt=0.0, le=60.0)
+    batch_s: float | None = Field(None, gt=0.0, le=10.0)
     send_blueprint: bool = True
     ugv_ids: list[str] = Field(default_factory=lambda: [DEFAULT_UGV_ID], min_length=1)
     rates: RateLimits = RateLimits()
@@ -294,6 +300,7 @@ LogFn = Callable[..., None]  # fn(rec, *args): builds archetypes and calls rec.l
 
 _STOP = object()
 _SLOT_TOLERANCE_S = 1e-9
+GIL_YIELD_S = 1e-4  # the logging thread sleeps this long after each item (see _run)
 
 
 @dataclass(frozen=True)
@@ -490,6 +497,10 @@ class Telemetry:
                     log.warning("telemetry: logging %s failed: %s (further failures only counted)", stream, err)
             finally:
                 self._queue.task_done()
+            # Hand the GIL over: a control loop waking up while this thread runs Python would
+            # otherwise wait up to the interpreter's 5 ms switch interval (measured: logging p99
+            # 4-5 ms without, 0.4-1 ms with, on one core); sleep(0) may re-take it at once.
+            time.sleep(GIL_YIELD_S)
         if rec is not None:
             try:
                 rec.flush(timeout_sec=self.cfg.flush_timeout_s)
@@ -506,7 +517,10 @@ class Telemetry:
         import rerun as rr
 
         blueprint = build_blueprint(self.cfg.ugv_ids) if self.cfg.send_blueprint else None
-        rec = rr.RecordingStream(self.cfg.application_id, recording_id=self.recording_id)
+        live = bool(self.cfg.connect or self.cfg.spawn)
+        batch_s = self.cfg.batch_s or (LIVE_BATCH_S if live else FILE_BATCH_S)
+        rec = rr.RecordingStream(self.cfg.application_id, recording_id=self.recording_id,
+                                 batcher_config=rr.ChunkBatcherConfig(flush_tick=batch_s))
         urls = [self.cfg.connect] if self.cfg.connect else []
         if self.cfg.spawn:
             self._viewer, spawn_url = spawn_viewer()
@@ -570,9 +584,11 @@ def build_blueprint(ugv_ids: Sequence[str] = (DEFAULT_UGV_ID,), window_s: float 
                                                          eye_up=[0.0, 0.0, 1.0])),
         rrb.Vertical(
             rrb.Spatial3DView(name="truth in W", origin="/", contents=[f"{SIM_WORLD}/**"],
-                              eye_controls=rrb.EyeControls3D(tracking_entity=SIM_WORLD_UGV, eye_up=[0.0, 0.0, 1.0])),
+                              eye_controls=rrb.EyeControls3D(position=[-12.0, -12.0, 10.0], look_target=[0.0, 0.0, 0.0],
+                                                             tracking_entity=SIM_WORLD_UGV, eye_up=[0.0, 0.0, 1.0])),
             rrb.StateTimelineView(name="UAV mode", contents=[UAV_MODE], time_ranges=window),
-            rrb.TextLogView(name="log", contents=[UAV_LOG, SIM_LOG] + [ugv_path(u, "log") for u in ugv_ids]),
+            rrb.TextLogView(name="log", contents=[UAV_LOG, SIM_LOG] + [ugv_path(u, "log") for u in ugv_ids],
+                            columns=rrb.TextLogColumns(text_log_columns=["LogLevel", "Body"])),
             row_shares=[3.0, 1.0, 2.3],
         ),
         column_shares=[1.25, 1.3, 1.1],
@@ -629,9 +645,11 @@ def merge_recordings(inputs: Iterable[str | Path], out: str | Path, timeout_s: f
 
     The inputs must hold one and the same recording (same application and recording id: the
     processes shared ``COPA_RERUN_RECORDING_ID``); files of different recordings are refused
-    (ValueError) rather than silently shown as several. Runs ``rerun rrd merge`` (which also
-    compacts the chunks) and ``rerun rrd verify`` on the result; a failure raises RuntimeError
-    with rerun's message. Each process's (identical) blueprint is kept.
+    (ValueError) rather than silently shown as several. Runs ``rerun rrd optimize`` (a merge
+    that also compacts the many small chunks a live logger writes: ~13x fewer chunks and ~3x
+    smaller here, and a viewer loads it that much faster) and ``rerun rrd verify`` on the
+    result; a failure raises RuntimeError with rerun's message. Each process's (identical)
+    blueprint is kept.
     """
     paths = [Path(p) for p in inputs]
     if not paths:
@@ -652,7 +670,7 @@ def merge_recordings(inputs: Iterable[str | Path], out: str | Path, timeout_s: f
     out = Path(out)
     tmp = out.with_name(out.name + ".part")
     exe = rerun_binary()
-    for cmd in ([exe, "rrd", "merge", *map(str, paths), "-o", str(tmp)], [exe, "rrd", "verify", str(tmp)]):
+    for cmd in ([exe, "rrd", "optimize", *map(str, paths), "-o", str(tmp)], [exe, "rrd", "verify", str(tmp)]):
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, env=_rerun_env())
         if done.returncode != 0:
             tmp.unlink(missing_ok=True)

@@ -172,10 +172,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=50.0, help="Hz of the loop (default 50)")
     p.add_argument("--t0", type=float, default=0.0, help="first stamp (s)")
     p.add_argument("--pace", action="store_true", help="sleep one period per step (real time)")
+    p.add_argument("--image-hz", type=float, help="camera image rate limit (Hz; default: the config's)")
     add_cli_arguments(p)
     args = p.parse_args(argv)
     try:
-        cfg = config_from_cli(args, TelemetryConfig())
+        base = TelemetryConfig(rates={"image_hz": args.image_hz}) if args.image_hz else TelemetryConfig()
+        cfg = config_from_cli(args, base)
     except ValueError as err:
         print(f"synthetic: {err}", file=sys.stderr)
         return 2

@@ -52,6 +52,7 @@ def test_merge_refuses_files_of_different_recordings(tmp_path, synthetic_cmd, su
     assert not (tmp_path / "out.rrd").exists()
 
 
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # `rerun --save` writes none
 def test_live_to_a_loopback_grpc_server(tmp_path, synthetic_cmd, subprocess_env, read_rrd):
     """``--rerun-connect`` against a real ``rerun --serve-grpc --bind 127.0.0.1`` (headless; it
     saves what it receives, which is how we see that all three streams arrived as one)."""
