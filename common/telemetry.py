@@ -29,8 +29,8 @@ processes, as ``session_env()`` does). Rerun also records its own ``log_time`` (
 
 Never stalling a control loop: a call checks the stream's rate limit (``RateLimits``, on the
 stamps), then puts a small tuple on a bounded queue (~4 us per call, 0.2 us when disabled, one
-core); a background thread builds the Rerun archetypes and logs them, handing the GIL back after
-each item (``GIL_YIELD_S``). When the queue is full the item is dropped and counted (``stats()``).
+core); a background thread polls the queue (``POLL_S``: a put wakes no thread), builds the
+Rerun archetypes and logs them, handing the GIL back after each item (``GIL_YIELD_S``). When the queue is full the item is dropped and counted (``stats()``).
 The thread is needed: rr.log costs 20-160 us per call here, with tails of milliseconds, and
 blocks outright when a gRPC viewer is slow or gone (its channel fills); a blocked log releases
 the GIL, so only the telemetry thread waits.
@@ -301,6 +301,7 @@ LogFn = Callable[..., None]  # fn(rec, *args): builds archetypes and calls rec.l
 _STOP = object()
 _SLOT_TOLERANCE_S = 1e-9
 GIL_YIELD_S = 1e-4  # the logging thread sleeps this long after each item (see _run)
+POLL_S = 0.01  # and polls an empty queue at this period
 
 
 @dataclass(frozen=True)
@@ -475,7 +476,13 @@ class Telemetry:
             log.error("telemetry: cannot open the Rerun sinks: %s", err)
         self.connected.set()
         while True:
-            item = self._queue.get()
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                # poll instead of blocking in get(): then a caller's put wakes no thread (on one
+                # core a woken logging thread preempts the control loop at every put)
+                time.sleep(POLL_S)
+                continue
             if item is _STOP:
                 self._queue.task_done()
                 break
