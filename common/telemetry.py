@@ -302,6 +302,7 @@ _STOP = object()
 _SLOT_TOLERANCE_S = 1e-9
 GIL_YIELD_S = 1e-4  # the logging thread sleeps this long after each item (see _run)
 POLL_S = 0.01  # and polls an empty queue at this period
+SPAWN_SETTLE_S = 2.0  # a spawned viewer that lives this long has its window
 
 
 @dataclass(frozen=True)
@@ -749,7 +750,11 @@ def spawn_viewer(port: int | None = None, timeout_s: float = 15.0) -> tuple[subp
     if not wait_for_port(port, timeout_s, proc=proc):
         stop_process(proc)
         raise RuntimeError(f"the Rerun viewer did not start on {LOOPBACK}:{port} (no display?)")
-    return proc, grpc_url(port)
+    try:  # without a display it listens, then exits when it fails to open its window
+        proc.wait(SPAWN_SETTLE_S)
+    except subprocess.TimeoutExpired:
+        return proc, grpc_url(port)
+    raise RuntimeError(f"the Rerun viewer exited right after starting (code {proc.returncode}; no display?)")
 
 
 def stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> int | None:

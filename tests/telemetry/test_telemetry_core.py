@@ -242,3 +242,17 @@ def test_blueprint_builds_for_several_ugvs():
 
     assert isinstance(bp, rrb.Blueprint)
     np.testing.assert_equal(T.ugv_path("ugv2", "wheels", "left_m_s"), "ugv/ugv2/wheels/left_m_s")
+
+
+def test_spawn_without_a_display_disables_telemetry_not_the_node(monkeypatch, clean_env, caplog):
+    for var in ("DISPLAY", "WAYLAND_DISPLAY"):
+        monkeypatch.delenv(var, raising=False)
+    tele = Telemetry(TelemetryConfig(spawn=True))
+    try:
+        assert tele.connected.wait(30.0)
+        assert tele.submit("s", "series", 0.0, log_scalars, [("a", 1.0)])
+        assert tele.wait_idle(10.0)
+        assert tele.stats().logged == 0  # nothing to log to: dropped quietly after one error line
+    finally:
+        tele.close()
+    assert any("cannot open the Rerun sinks" in r.getMessage() for r in caplog.records)
