@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from common import cliargs
+from common import cliargs, telemetry
 from common.node import LOG_LEVELS, configure_logging, run_node
 from common.transport import add_cli_arguments, config_from_cli
 
@@ -28,6 +28,7 @@ def register(sub) -> None:
                    help="stop after S seconds (default: run until SIGINT/SIGTERM)")
     p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="log level (default: INFO)")
     add_cli_arguments(p)
+    telemetry.add_cli_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -40,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
         from ugv_agent.node import main
 
         cfg = load_agent_config(args.config)
-        fields = {"transport": config_from_cli(args, cfg.transport).model_dump()}
+        fields = {"transport": config_from_cli(args, cfg.transport).model_dump(),
+                  "telemetry": telemetry.config_from_cli(args, cfg.telemetry).model_dump()}
         if args.robot_id:
             fields["robot_id"] = args.robot_id
         source_dir = cfg._source_dir

@@ -8,6 +8,7 @@ from typing import Annotated, Union
 from pydantic import Field, PrivateAttr, field_validator
 
 from common.config import ConfigError, StrictModel, UGVConfig, load_config, load_vehicle
+from common.telemetry import TelemetryConfig
 from common.topics import check_id
 from common.transport import TransportConfig
 from ugv_agent.encoders import SerialEncoderConfig, SimEncoderConfig
@@ -27,7 +28,8 @@ class UGVAgentConfig(StrictModel):
     estimate is flagged invalid when the newest reading is older than this (s);
     min_encoder_rate_fraction: ... or when the encoder readings arrive slower than this fraction
     of ``odometry.sample_rate_hz`` (over the input's rate window); plausibility: the encoder
-    checks against the vehicle's envelope (``ugv_agent.plausibility``).
+    checks against the vehicle's envelope (``ugv_agent.plausibility``); telemetry: Rerun output
+    (``common.telemetry``; off by default).
     """
 
     robot_id: str = "ugv1"
@@ -40,6 +42,7 @@ class UGVAgentConfig(StrictModel):
     odometry: OdometryConfig = OdometryConfig()
     plausibility: PlausibilityConfig = PlausibilityConfig()
     transport: TransportConfig = TransportConfig()
+    telemetry: TelemetryConfig = TelemetryConfig()
 
     _source_dir: Path | None = PrivateAttr(None)
 

@@ -17,7 +17,9 @@ also invalid while the encoder input is dead or far below its rate (``InputSet``
 ``main(cfg)`` wires it to Zenoh (TLS + access control from ``transport.security``, identity
 ``ugv/<robot_id>``) and the configured encoder driver, declares the liveliness token
 ``copa/<fleet>/alive/ugv/<id>``, and runs until SIGINT/SIGTERM or ``duration_s``
-(``common.node``: stop handlers, exit statuses, status reporting).
+(``common.node``: stop handlers, exit statuses, status reporting). With ``cfg.telemetry`` set
+(``--rerun-connect`` / ``--rrd``) it also logs the encoder readings and the published estimates
+to Rerun (``ugv_agent.telemetry``; off: no cost).
 """
 
 from __future__ import annotations
@@ -31,12 +33,14 @@ from common.config import UGVConfig
 from common.messages import AgentStatus, UGVMotionEstimate
 from common.node import ExitStatus, InputSet, StatusReporter
 from common.rate import RateLoop
+from common.telemetry import Telemetry
 from common.topics import topic
 from common.transport import Transport, open_transport
 from ugv_agent.config import UGVAgentConfig
 from ugv_agent.encoders import EncoderDriver, make_driver
 from ugv_agent.odometry import DiffDriveOdometry, MotionEstimate
 from ugv_agent.plausibility import EncoderGate
+from ugv_agent.telemetry import UGVTelemetry
 
 log = logging.getLogger(__name__)
 
@@ -47,7 +51,8 @@ ENCODER_INPUT = "encoder"  # name of the encoder input in the InputSet (counters
 class UGVAgent:
     """One UGV's odometry node. ``transport`` and ``driver`` are passed in (Zenoh or in-memory;
     sim or serial encoders), so robot, simulation and unit tests run this same code.
-    ``wall_clock``: s, the clock the encoder stamps use (``time.time``)."""
+    ``wall_clock``: s, the clock the encoder stamps use (``time.time``). ``telemetry``: an
+    optional Rerun logger (``UGVTelemetry``)."""
 
     def __init__(
         self,
@@ -56,6 +61,7 @@ class UGVAgent:
         transport: Transport,
         driver: EncoderDriver,
         wall_clock: Callable[[], float] = time.time,
+        telemetry: UGVTelemetry | None = None,
     ):
         self.cfg = cfg
         self.transport = transport
@@ -73,18 +79,29 @@ class UGVAgent:
         self.estimate: MotionEstimate | None = None
         self.invalid_published = 0
         self.gate_resets = 0
+        self.telemetry = telemetry
 
     def step(self) -> None:
         """Fold in new plausible readings, publish the latest estimate; the status when it is due."""
+        tele = self.telemetry
         now = self._clock()
         for reading in self.driver.poll():
             result = self.gate.check(reading, now)
             if result.reset:
                 self.odometry.reset()
                 self.gate_resets += 1
+                if tele is not None:
+                    tele.text(now, f"encoder counters reset: odometry re-anchored (resets: {self.gate_resets})",
+                              "WARN")
             for r in result.readings:
                 self.estimate = self.odometry.update(r)
-        self.motion_pub.put(self._message(now))
+                if tele is not None:
+                    tele.reading(r.stamp_s, r.left_ticks, r.right_ticks)
+        msg = self._message(now)
+        self.motion_pub.put(msg)
+        if tele is not None:
+            tele.estimate(msg.stamp_s, msg.v_x, msg.a_x, msg.omega_z, msg.valid,
+                          msg.v_x_valid, msg.a_x_valid, msg.omega_z_valid)
         self.status.maybe_publish(now)
 
     def _input_ok(self) -> bool:
@@ -148,10 +165,12 @@ def main(cfg: UGVAgentConfig, duration_s: float | None = None, stop: threading.E
     ugv = cfg.ugv()
     transport = open_transport(cfg.transport, identity=(ROLE, cfg.robot_id))
     driver = None
+    tele = Telemetry(cfg.telemetry, node=f"{ROLE}/{cfg.robot_id}")
     try:
         transport.declare_liveliness(ROLE, cfg.robot_id)
         driver = make_driver(cfg.encoder, transport, cfg.robot_id)
-        agent = UGVAgent(cfg, ugv, transport, driver)
+        agent = UGVAgent(cfg, ugv, transport, driver,
+                         telemetry=UGVTelemetry(tele, cfg.robot_id, ugv) if tele.enabled else None)
         log.info("UGV agent %s: fleet %s, %s encoders, %.0f Hz", cfg.robot_id, cfg.transport.fleet,
                  driver.name, cfg.publish_rate_hz)
         agent.run(stop=stop, duration_s=duration_s)
@@ -160,4 +179,5 @@ def main(cfg: UGVAgentConfig, duration_s: float | None = None, stop: threading.E
         if driver is not None:
             driver.close()
         transport.close()
+        tele.close()
     return ExitStatus.OK

@@ -60,6 +60,10 @@ KIND_OF_TYPE = {
     "study_name": "study",
     "storage_url": "storage",
     "_bench_sections": "bench_sections",
+    # common.telemetry's options (checked by TelemetryConfig's validators)
+    "telemetry_connect": "rerun_url",
+    "telemetry_rrd": "rrd_file",
+    "telemetry_recording_id": "recording_id",
 }
 
 # (command..., option) -> kind, for options the walker cannot classify from their type
@@ -134,6 +138,9 @@ def bad_values(kind: str, action: argparse.Action, scratch: Path) -> list[str]:
         "storage": ["ftp://nowhere/x"],
         "bench_sections": ["bogus-section"],
         "profile": ["bogus-profile"],
+        "rerun_url": ["http://127.0.0.1:9876", "nonsense"],
+        "rrd_file": [a_dir, str(scratch / "does-not-exist" / "x.rrd"), str(scratch / "x.txt")],
+        "recording_id": ["has space"],
     }[kind]
 
 
@@ -145,6 +152,7 @@ def valid_value(kind: str | None, action: argparse.Action, scratch: Path) -> str
         "input_file": "configs/scenarios/random.yaml", "input_dir": str(scratch), "output_file": str(scratch / "o.out"),
         "output_dir": str(scratch / "out-dir"), "id": "x1", "endpoint": "tls/127.0.0.1:7447",
         "identity": "ugv:u1", "host_port": "127.0.0.1:1", "bind_host_port": "127.0.0.1:0", "number": "1",
+        "rerun_url": "rerun+http://127.0.0.1:9876/proxy", "rrd_file": str(scratch / "o.rrd"), "recording_id": "r1",
     }.get(kind or "", "1")
 
 
