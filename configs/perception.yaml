@@ -1,0 +1,33 @@
+# UAV perception: tag detection and the bundle's pose (uav_agent/perception/config.py has every
+# field with its unit and range; uav_agent/perception/README.md the measurements behind them).
+calibration: calibration/sim_camera.yaml   # cv2.FileStorage calibration (configs/ or a path)
+bundle: bundle.yaml                         # bundle layout (configs/ or a path)
+detector:
+  corner_refinement: subpix        # cornerSubPix: ~0.1 ms/frame; 'apriltag' costs far more
+  corner_refinement_win_size_px: 5
+  relative_corner_refinement_win_size: 0.3
+  corner_refinement_max_iterations: 30
+  corner_refinement_min_accuracy_px: 0.01
+  adaptive_thresh_win_size_min_px: 3
+  adaptive_thresh_win_size_max_px: 23
+  adaptive_thresh_win_size_step_px: 10
+  adaptive_thresh_constant: 7.0
+  min_marker_perimeter_rate: 0.03  # 19 px perimeter at 640 px: below the 3 px/cell a tag needs anyway
+  error_correction_rate: 0.6
+  min_distance_to_border_px: 3
+  edge_refinement: true            # corners from fitted edges: unbiased, unlike cornerSubPix on L-corners
+  edge_samples_per_side: 16
+  edge_profile_half_cells: 0.5
+  edge_max_shift_cells: 0.6
+  nested_min_side_px: 16.0         # look inside a tag for its nested tag only when that would be this large
+  nested_roi_side_px: 80.0         # ... in a region scaled so the nested tag spans 80 px (10 px per cell)
+pose:
+  min_corners: 4
+  min_tag_side_px: 16.0            # tags smaller than this (2 px per cell) stay out of the PnP
+  max_reprojection_error_px: 2.0
+  range_min_m: 0.1
+  range_max_m: 15.0
+  corner_sigma_px: 0.25
+  corner_sigma_from_residual: true
+  min_dof_for_residual_sigma: 4
+  lm_max_iterations: 20

@@ -1,0 +1,341 @@
+"""AprilTag-bundle detection and the bundle's pose in the camera (one PnP over all visible tags).
+
+``BundleDetector(bundle, calib, cfg).detect(frame) -> Detection`` (``types.Detection``):
+
+1. the frame is checked against the calibration (size, dtype, channels): a bad frame gives
+   ``reason = 'bad_frame'`` and is counted, never raised;
+2. ``cv2.aruco.ArucoDetector`` (DICT_APRILTAG_36h11 restricted to the bundle's ids, sub-pixel
+   corners) finds the tags, top-down through the nesting levels (``detect_tags``): OpenCV 5.1 never
+   identifies a candidate that contains an identified marker (its candidate tree skips the
+   parents of identified markers), so with the whole family the nested middle tag, once read,
+   hides the outer tag. One detector per nesting level knows only that level's ids: the
+   full-frame pass finds the top-level tags, then each found tag's nested tags are looked for in
+   the small region the parent predicts (scaled so the child spans ``nested_roi_side_px``), and
+   only when no top-level tag is found does a half-resolution pass look for the next level.
+   An id seen twice is dropped (ambiguous);
+3. each tag's corners are re-located from its four fitted edges (``edges.EdgeRefiner``:
+   cornerSubPix alone is biased inward by 0.2-0.6 px on these L-shaped corners);
+4. one PnP over every corner: SQPnP on the undistorted corners, then Levenberg-Marquardt
+   (``cv2.solvePnPRefineLM``) on the distorted corners with the lens model, so the fit minimises
+   the reprojection error in the image the corners were measured in;
+5. checks, each counted by reason: only tags under ``min_tag_side_px`` ('too_small'), too few corners, PnP failure, any corner behind the camera,
+   the bundle seen from behind, range outside [range_min_m, range_max_m], RMS reprojection error
+   above the threshold, a singular covariance.
+
+Covariance (``BundlePose.cov``, 6 x 6, [dphi, dp] in C, R_C_N_true = Exp(dphi) R_C_N,
+p_N_in_C_true = p_N_in_C + dp): Gauss-Newton, sigma^2 (J^T J)^-1 with J the Jacobian of the
+distorted projections with respect to OpenCV's (rvec, tvec), mapped to the left perturbation with
+the SO(3) left Jacobian: R(rvec + d) = Exp(J_l(rvec) d) R(rvec), so dphi = J_l d and
+cov = T C T^T, T = blockdiag(J_l(rvec), I). sigma: ``corner_sigma_px``, or the residual's RMS
+scaled to its degrees of freedom when larger (and when 2 n - 6 >= min_dof_for_residual_sigma).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import time
+
+import numpy as np
+
+from common.bundle import QUIET_CELLS, BundleConfig, bundle_corners_in_N, nested_parents, tag_corners_in_N
+from common.camera import CameraCalibration
+from uav_agent.perception.edges import EdgeRefiner
+from uav_agent.perception.config import BundlePoseConfig, PerceptionConfig, TagDetectorConfig
+from uav_agent.perception.types import BundlePose, CameraFrame, Detection
+
+REASONS = ("bad_frame", "no_tags", "too_small", "too_few_corners", "pnp_failed", "behind_camera", "facing_away",
+           "range", "reprojection", "degenerate")
+"""Every ``Detection.reason`` a frame without a pose can carry ('' when there is a pose)."""
+
+_REFINEMENT = {"none": "CORNER_REFINE_NONE", "subpix": "CORNER_REFINE_SUBPIX",
+               "contour": "CORNER_REFINE_CONTOUR", "apriltag": "CORNER_REFINE_APRILTAG"}
+
+
+def frame_problem(image, width_px: int | None = None, height_px: int | None = None) -> str:
+    """'' when ``image`` is a usable mono8 (H, W) / bgr8 (H, W, 3) uint8 frame of the given size,
+    else a short reason ('empty', 'dtype float32', 'shape (…)', 'size 320x240, calibration 640x480')."""
+    if not isinstance(image, np.ndarray):
+        return f"not an array ({type(image).__name__})"
+    if image.size == 0:
+        return "empty"
+    if image.dtype != np.uint8:
+        return f"dtype {image.dtype}, expected uint8"
+    if not (image.ndim == 2 or (image.ndim == 3 and image.shape[2] in (1, 3))):
+        return f"shape {image.shape}, expected (H, W) or (H, W, 3)"
+    if width_px is not None and (image.shape[1], image.shape[0]) != (width_px, height_px):
+        return f"size {image.shape[1]}x{image.shape[0]}, calibration {width_px}x{height_px}"
+    return ""
+
+
+def tag_side_px(corners_px: np.ndarray) -> float:
+    """Mean side length (px) of a tag's (4, 2) corners."""
+    c = np.asarray(corners_px, float).reshape(4, 2)
+    return float(np.mean(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)))
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    import cv2
+
+    if image.ndim == 2:
+        return image
+    if image.shape[2] == 1:
+        return image[:, :, 0]
+    return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+
+
+def so3_left_jacobian(phi: np.ndarray) -> np.ndarray:
+    """J_l(phi) (3, 3): Exp(phi + d) ~= Exp(J_l(phi) d) Exp(phi) for small d (rad)."""
+    phi = np.asarray(phi, float).reshape(3)
+    th = float(np.linalg.norm(phi))
+    W = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
+    if th < 1e-6:
+        return np.eye(3) + 0.5 * W + W @ W / 6.0
+    return np.eye(3) + (1 - math.cos(th)) / th**2 * W + (th - math.sin(th)) / th**3 * (W @ W)
+
+
+def _make_aruco(cfg: TagDetectorConfig, dictionary_name: str, ids: list[int]):
+    """An ArucoDetector for the given ids of the family (a sub-dictionary: reported ids are indices
+    into ``ids``)."""
+    import cv2
+
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = getattr(cv2.aruco, _REFINEMENT[cfg.corner_refinement])
+    params.cornerRefinementWinSize = cfg.corner_refinement_win_size_px
+    params.relativeCornerRefinmentWinSize = cfg.relative_corner_refinement_win_size
+    params.cornerRefinementMaxIterations = cfg.corner_refinement_max_iterations
+    params.cornerRefinementMinAccuracy = cfg.corner_refinement_min_accuracy_px
+    params.adaptiveThreshWinSizeMin = cfg.adaptive_thresh_win_size_min_px
+    params.adaptiveThreshWinSizeMax = cfg.adaptive_thresh_win_size_max_px
+    params.adaptiveThreshWinSizeStep = cfg.adaptive_thresh_win_size_step_px
+    params.adaptiveThreshConstant = cfg.adaptive_thresh_constant
+    params.minMarkerPerimeterRate = cfg.min_marker_perimeter_rate
+    params.errorCorrectionRate = cfg.error_correction_rate
+    params.minDistanceToBorder = cfg.min_distance_to_border_px
+    base = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary_name))
+    dictionary = cv2.aruco.Dictionary(base.bytesList[list(ids)], base.markerSize, base.maxCorrectionBits)
+    return cv2.aruco.ArucoDetector(dictionary, params)
+
+
+class BundleDetector:
+    """Detects the bundle in frames of one calibrated camera; stateful only in its counters."""
+
+    def __init__(self, bundle: BundleConfig, calib: CameraCalibration, cfg: PerceptionConfig | None = None):
+        import cv2
+
+        self.bundle = bundle
+        self.calib = calib
+        self.cfg = cfg or PerceptionConfig()
+        self.pose_cfg: BundlePoseConfig = self.cfg.pose
+        self._ids = set(bundle.ids)
+        self._corners_N = {t.id: tag_corners_in_N(t) for t in bundle.tags}
+        self._tags = {t.id: t for t in bundle.tags}
+        parents = nested_parents(bundle)
+        self._children: dict[int, list[int]] = collections.defaultdict(list)
+        for c, p in parents.items():
+            self._children[p].append(c)
+        self._level_of: dict[int, int] = {}
+        for t in bundle.tags:
+            k, i = 0, t.id
+            while i in parents:
+                i, k = parents[i], k + 1
+            self._level_of[t.id] = k
+        depth = max(self._level_of.values()) + 1
+        self._level_ids = [[i for i in bundle.ids if self._level_of[i] == k] for k in range(depth)]
+        # one detector per nesting level, knowing only that level's ids: a nested tag is then never
+        # identified in its parent's pass, so it cannot make OpenCV skip the parent (OpenCV 5.1
+        # never identifies a candidate that contains an identified marker)
+        self._aruco_levels = [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids) for ids in self._level_ids]
+        self._aruco_roi = [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids) for ids in self._level_ids]
+        self._roi_params = [a.getDetectorParameters() for a in self._aruco_roi]
+        self._Kinv = np.linalg.inv(calib.K)
+        self._lm_criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, self.pose_cfg.lm_max_iterations, 1e-10)
+        dc = self.cfg.detector
+        self._edges = EdgeRefiner(calib, samples_per_side=dc.edge_samples_per_side,
+                                  profile_half_cells=dc.edge_profile_half_cells, max_shift_cells=dc.edge_max_shift_cells)
+        self.counters: collections.Counter[str] = collections.Counter()
+
+    # ------------------------------------------------------------------ tags
+    def detect_tags(self, gray: np.ndarray) -> dict[int, np.ndarray]:
+        """Bundle tags in a mono8 image: id -> (4, 2) float64 corners (distorted px, TL TR BR BL).
+
+        Top-down through the nesting levels: a full-frame pass looks for the top-level tags only
+        (a dictionary of their ids), then each found tag's nested tags are looked for in a small
+        region predicted from it; only when no top-level tag is found does a pass on the
+        half-resolution image look for the next level (the outer tag clipped: its nested tags are
+        large then)."""
+        import cv2
+
+        found: dict[int, np.ndarray] = {}
+        depth = len(self._level_ids)
+        start = depth
+        for k in range(depth):
+            if k == 0:
+                hits = self._detect(self._aruco_levels[0], self._level_ids[0], gray, 1.0)
+            else:
+                if k == 1:
+                    half = cv2.resize(gray, (gray.shape[1] // 2, gray.shape[0] // 2), interpolation=cv2.INTER_AREA)
+                    scale = half.shape[1] / gray.shape[1]
+                hits = self._detect(self._aruco_levels[k], self._level_ids[k], half, scale)
+                self.counters["deeper_level_passes"] += 1
+            self._merge(found, hits)
+            if found:
+                start = k
+                break
+        for k in range(start + 1, depth):
+            for parent in [i for i in found if self._level_of[i] == k - 1]:
+                for child in self._children.get(parent, ()):
+                    if child not in found:
+                        self._find_nested(gray, parent, found[parent], child, found)
+        if self.cfg.detector.edge_refinement and found:
+            ids = list(found)
+            refined, ok = self._edges.refine(gray, np.stack([found[i] for i in ids]))
+            self.counters["edge_refinement_failed"] += int(np.count_nonzero(~ok))
+            found = {i: refined[k] for k, i in enumerate(ids)}
+        return found
+
+    def _detect(self, aruco, ids_of_level: list[int], image: np.ndarray, scale: float) -> dict[int, list[np.ndarray]]:
+        """Run one detector; real id -> list of corner sets (full-image px, pixel centres kept)."""
+        corners, ids, _ = aruco.detectMarkers(image)
+        out: dict[int, list[np.ndarray]] = collections.defaultdict(list)
+        if ids is not None:
+            for c, i in zip(corners, ids.ravel()):
+                c = c.reshape(4, 2).astype(np.float64)
+                if scale != 1.0:
+                    c = (c + 0.5) / scale - 0.5
+                out[ids_of_level[int(i)]].append(c)
+        return out
+
+    def _merge(self, found: dict[int, np.ndarray], hits: dict[int, list[np.ndarray]], offset=(0.0, 0.0)) -> None:
+        for i, cs in hits.items():
+            if len(cs) > 1:  # the same id twice: which one is the bundle's is unknowable
+                self.counters["duplicate_tags"] += 1
+                continue
+            found[i] = cs[0] + np.asarray(offset)
+
+    def _find_nested(self, gray: np.ndarray, parent: int, parent_px: np.ndarray, child: int,
+                     found: dict[int, np.ndarray]) -> None:
+        """Look for ``child`` in the region its parent's corners predict (a homography from the
+        parent, i.e. interpolated), scaled so the child spans ``nested_roi_side_px``."""
+        import cv2
+
+        dc = self.cfg.detector
+        h, w = gray.shape
+        H = cv2.getPerspectiveTransform(self._corners_N[parent][:, :2].astype(np.float32),
+                                        self.calib.undistort_px(parent_px).astype(np.float32))
+        ctag = self._tags[child]
+        q = ctag.side_m / 2 + QUIET_CELLS * ctag.cell_m
+        cx, cy = ctag.center_in_N_m
+        pts_N = np.vstack([self._corners_N[child][:, :2], [[cx - q, cy + q], [cx + q, cy + q], [cx + q, cy - q], [cx - q, cy - q]]])
+        pin = cv2.perspectiveTransform(pts_N.reshape(-1, 1, 2), H).reshape(-1, 2)
+        px = self.calib.project_px(np.column_stack([pin, np.ones(len(pin))]) @ self._Kinv.T)
+        side_px = tag_side_px(px[:4])
+        if side_px < dc.nested_min_side_px:
+            return  # too small to be of use: stays out of the pose anyway
+        pad = 4.0 + 0.2 * side_px
+        lo = np.floor(px[4:].min(axis=0) - pad).astype(int)
+        hi = np.ceil(px[4:].max(axis=0) + pad).astype(int) + 1
+        if np.any(px[:4] < dc.min_distance_to_border_px) or np.any(px[:4, 0] > w - 1 - dc.min_distance_to_border_px) \
+                or np.any(px[:4, 1] > h - 1 - dc.min_distance_to_border_px):
+            return  # (predicted) clipped by the image border
+        u0, v0 = np.maximum(lo, 0)
+        u1, v1 = np.minimum(hi, [w, h])
+        roi = gray[v0:v1, u0:u1]
+        scale = dc.nested_roi_side_px / side_px
+        if abs(scale - 1.0) > 0.05:
+            roi = cv2.resize(roi, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR)
+        else:
+            scale = 1.0
+        k = self._level_of[child]
+        # a candidate must be about the child's size: in a small image the full-frame perimeter
+        # floor would let every data cell of the parent in as a candidate (~1 ms instead of ~0.2)
+        self._roi_params[k].minMarkerPerimeterRate = 0.5 * 4 * dc.nested_roi_side_px / max(roi.shape)
+        self._aruco_roi[k].setDetectorParameters(self._roi_params[k])
+        hits = self._detect(self._aruco_roi[k], self._level_ids[k], roi, scale)
+        self.counters["nested_passes"] += 1
+        if child in hits:
+            self._merge(found, {child: hits[child]}, (u0, v0))
+
+    # ------------------------------------------------------------------ pose
+    def estimate_pose(self, tags: dict[int, np.ndarray], stamp_s: float = 0.0, seq: int = 0
+                      ) -> tuple[BundlePose | None, str]:
+        """(pose, '') from detected tag corners (id -> (4, 2) distorted px), or (None, reason)."""
+        import cv2
+
+        cfg = self.pose_cfg
+        ids = [i for i in sorted(tags) if tag_side_px(tags[i]) >= cfg.min_tag_side_px]
+        if not ids:
+            return None, "too_small"
+        n = 4 * len(ids)
+        if n < cfg.min_corners:
+            return None, "too_few_corners"
+        obj = bundle_corners_in_N(self.bundle, ids)
+        img = np.vstack([tags[i] for i in ids])
+        norm = self.calib.undistort_normalized(img)
+        try:
+            ok, rvec, tvec = cv2.solvePnP(obj, norm.reshape(-1, 1, 2), np.eye(3), None, flags=cv2.SOLVEPNP_SQPNP)
+            if not ok:
+                return None, "pnp_failed"
+            rvec, tvec = cv2.solvePnPRefineLM(obj, img.reshape(-1, 1, 2), self.calib.K, self.calib.dist,
+                                              rvec, tvec, self._lm_criteria)
+        except cv2.error:
+            return None, "pnp_failed"
+        rvec, tvec = rvec.reshape(3), tvec.reshape(3)
+        if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))):
+            return None, "pnp_failed"
+        R_C_N = cv2.Rodrigues(rvec)[0]
+        pts_C = obj @ R_C_N.T + tvec
+        if np.any(pts_C[:, 2] <= 0.0):
+            return None, "behind_camera"
+        if float(R_C_N[:, 2] @ tvec) >= 0.0:  # N's +z must point back toward the camera
+            return None, "facing_away"
+        rng = float(np.linalg.norm(tvec))
+        if not cfg.range_min_m <= rng <= cfg.range_max_m:
+            return None, "range"
+        proj, jac = cv2.projectPoints(obj, rvec, tvec, self.calib.K, self.calib.dist)
+        resid = (img - proj.reshape(-1, 2)).ravel()
+        rms = float(np.sqrt(np.mean(np.sum(resid.reshape(-1, 2) ** 2, axis=1))))
+        if rms > cfg.max_reprojection_error_px:
+            return None, "reprojection"
+        J = jac[:, :6]
+        dof = 2 * n - 6
+        sigma = cfg.corner_sigma_px
+        if cfg.corner_sigma_from_residual and dof >= cfg.min_dof_for_residual_sigma:
+            sigma = max(sigma, math.sqrt(float(resid @ resid) / dof))
+        try:
+            info = J.T @ J
+            cov_theta = sigma**2 * np.linalg.inv(info)
+        except np.linalg.LinAlgError:
+            return None, "degenerate"
+        T = np.eye(6)
+        T[:3, :3] = so3_left_jacobian(rvec)
+        cov = T @ cov_theta @ T.T
+        cov = 0.5 * (cov + cov.T)
+        if not np.all(np.isfinite(cov)) or np.linalg.eigvalsh(cov).min() <= 0.0 or np.linalg.cond(info) > 1e14:
+            return None, "degenerate"
+        uv = (self.calib.fx_px * tvec[0] / tvec[2], self.calib.fy_px * tvec[1] / tvec[2])
+        return BundlePose(stamp_s=stamp_s, R_C_N=R_C_N, p_N_in_C=tvec.copy(), cov=cov, uv_px=(float(uv[0]), float(uv[1])),
+                          tag_ids=tuple(ids), n_corners=n, reprojection_error_px=rms, seq=seq), ""
+
+    # ------------------------------------------------------------------ frame
+    def detect(self, frame: CameraFrame) -> Detection:
+        """The bundle in one frame (never raises on a bad frame: reason 'bad_frame', counted)."""
+        t0 = time.perf_counter()
+        self.counters["frames"] += 1
+        problem = frame_problem(frame.image, self.calib.width_px, self.calib.height_px)
+        if problem:
+            self.counters["bad_frame"] += 1
+            return Detection(frame.stamp_s, None, {}, "bad_frame", (time.perf_counter() - t0) * 1e3, frame.seq)
+        tags = self.detect_tags(to_gray(frame.image))
+        if not tags:
+            pose, reason = None, "no_tags"
+        else:
+            pose, reason = self.estimate_pose(tags, frame.stamp_s, frame.seq)
+        if pose is None:
+            self.counters[reason] += 1
+        else:
+            self.counters["poses"] += 1
+        return Detection(frame.stamp_s, pose, tags, reason, (time.perf_counter() - t0) * 1e3, frame.seq)
+
+    def detect_image(self, image: np.ndarray, stamp_s: float = 0.0, seq: int = 0) -> Detection:
+        return self.detect(CameraFrame(stamp_s=stamp_s, image=image, seq=seq))
