@@ -19,6 +19,7 @@ detector:
   edge_samples_per_side: 16
   edge_profile_half_cells: 0.5
   edge_max_shift_cells: 0.6
+  edge_min_cell_px: 1.6            # narrower cells across an edge (far, foreshortened): keep the detector's corners
   nested_min_side_px: 16.0         # look inside a tag for its nested tag only when that would be this large
   nested_roi_side_px: 80.0         # ... in a region scaled so the nested tag spans 80 px (10 px per cell)
 pose:
@@ -27,7 +28,8 @@ pose:
   max_reprojection_error_px: 2.0
   range_min_m: 0.1
   range_max_m: 15.0
-  corner_sigma_px: 0.25
+  corner_sigma_px: 0.1             # measured 0.02-0.08 px on synthetic views (noise 2-10, blur <= 0.8 px)
+  unrefined_corner_sigma_px: 1.0  # a tag whose edges were not fitted (cells < 1.6 px): its cornerSubPix corners
   corner_sigma_from_residual: true
   min_dof_for_residual_sigma: 4
   lm_max_iterations: 20

@@ -14,6 +14,7 @@ COMMAND_MODULES = (
     "sim.cli",
     "ugv_agent.cli",
     "uav_agent.cli",
+    "uav_agent.perception.cli",
 )
 
 

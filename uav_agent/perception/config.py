@@ -46,6 +46,10 @@ class TagDetectorConfig(StrictModel):
     edge_max_shift_cells: float = Field(
         0.6, gt=0.0, le=2.0, allow_inf_nan=False,
         description="largest corner move of the edge refinement (cells); more keeps the detector's corners")
+    edge_min_cell_px: float = Field(
+        1.6, gt=0.0, le=100.0, allow_inf_nan=False,
+        description="tags whose cells are narrower than this across an edge (px, mean along it) keep the "
+                    "detector's corners (measured: fits 0.7 px off at 1.4 px, 0.05-0.2 px at >= 1.9 px)")
     nested_min_side_px: float = Field(
         16.0, ge=4.0, le=10000.0, allow_inf_nan=False,
         description="a nested tag is looked for only when its parent predicts it at least this large (px)")
@@ -73,8 +77,13 @@ class BundlePoseConfig(StrictModel):
     range_min_m: float = Field(0.1, gt=0.0, le=1000.0, allow_inf_nan=False, description="nearest plausible |p_N_in_C|")
     range_max_m: float = Field(15.0, gt=0.0, le=1000.0, allow_inf_nan=False, description="farthest plausible |p_N_in_C|")
     corner_sigma_px: float = Field(
-        0.25, gt=0.0, le=20.0, allow_inf_nan=False,
-        description="corner noise (1 sigma, px, per axis) for the covariance; a floor when estimated")
+        0.1, gt=0.0, le=20.0, allow_inf_nan=False,
+        description="corner noise (1 sigma, px, per axis) for the covariance; a floor when estimated "
+                    "(edge-fitted corners on synthetic views: 0.02-0.08 px)")
+    unrefined_corner_sigma_px: float = Field(
+        1.0, gt=0.0, le=20.0, allow_inf_nan=False,
+        description="corner noise of a tag whose edges were not fitted (cells < 1.6 px: cornerSubPix corners "
+                    "measured up to ~1.8 px off)")
     corner_sigma_from_residual: bool = Field(
         True, description="sigma = max(corner_sigma_px, residual RMS scaled to its dof) when the dof allow")
     min_dof_for_residual_sigma: int = Field(

@@ -27,7 +27,8 @@ p_N_in_C_true = p_N_in_C + dp): Gauss-Newton, sigma^2 (J^T J)^-1 with J the Jaco
 distorted projections with respect to OpenCV's (rvec, tvec), mapped to the left perturbation with
 the SO(3) left Jacobian: R(rvec + d) = Exp(J_l(rvec) d) R(rvec), so dphi = J_l d and
 cov = T C T^T, T = blockdiag(J_l(rvec), I). sigma: ``corner_sigma_px``, or the residual's RMS
-scaled to its degrees of freedom when larger (and when 2 n - 6 >= min_dof_for_residual_sigma).
+scaled to its degrees of freedom when larger (and when 2 n - 6 >= min_dof_for_residual_sigma); the
+corners of a tag whose edge refinement failed get ``unrefined_corner_sigma_px`` (sandwich form).
 """
 
 from __future__ import annotations
@@ -152,12 +153,17 @@ class BundleDetector:
         self._lm_criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, self.pose_cfg.lm_max_iterations, 1e-10)
         dc = self.cfg.detector
         self._edges = EdgeRefiner(calib, samples_per_side=dc.edge_samples_per_side,
-                                  profile_half_cells=dc.edge_profile_half_cells, max_shift_cells=dc.edge_max_shift_cells)
+                                  profile_half_cells=dc.edge_profile_half_cells, max_shift_cells=dc.edge_max_shift_cells,
+                                  min_cell_px=dc.edge_min_cell_px)
         self.counters: collections.Counter[str] = collections.Counter()
 
     # ------------------------------------------------------------------ tags
     def detect_tags(self, gray: np.ndarray) -> dict[int, np.ndarray]:
-        """Bundle tags in a mono8 image: id -> (4, 2) float64 corners (distorted px, TL TR BR BL).
+        """Bundle tags in a mono8 image: id -> (4, 2) float64 corners (distorted px, TL TR BR BL)."""
+        return self._detect_tags(gray)[0]
+
+    def _detect_tags(self, gray: np.ndarray) -> tuple[dict[int, np.ndarray], set[int]]:
+        """(tags as ``detect_tags``, ids whose edge refinement failed).
 
         Top-down through the nesting levels: a full-frame pass looks for the top-level tags only
         (a dictionary of their ids), then each found tag's nested tags are looked for in a small
@@ -178,6 +184,16 @@ class BundleDetector:
                     scale = half.shape[1] / gray.shape[1]
                 hits = self._detect(self._aruco_levels[k], self._level_ids[k], half, scale)
                 self.counters["deeper_level_passes"] += 1
+                # corners found at half resolution are ~1-4 px off: detect again at full resolution
+                # around each (the tag scaled to nested_roi_side_px), keep the half-resolution ones
+                # where that fails
+                refound: dict[int, np.ndarray] = {}
+                for i, cs in hits.items():
+                    if len(cs) == 1:
+                        c = cs[0]
+                        quiet = c.mean(axis=0) + (c - c.mean(axis=0)) * (1.0 + 2.0 * QUIET_CELLS / 8.0)
+                        self._find_in_region(gray, i, c, quiet, refound)
+                hits = {i: ([refound[i]] if i in refound else cs) for i, cs in hits.items()}
             self._merge(found, hits)
             if found:
                 start = k
@@ -187,12 +203,14 @@ class BundleDetector:
                 for child in self._children.get(parent, ()):
                     if child not in found:
                         self._find_nested(gray, parent, found[parent], child, found)
+        unrefined: set[int] = set(found) if not self.cfg.detector.edge_refinement else set()
         if self.cfg.detector.edge_refinement and found:
             ids = list(found)
             refined, ok = self._edges.refine(gray, np.stack([found[i] for i in ids]))
             self.counters["edge_refinement_failed"] += int(np.count_nonzero(~ok))
             found = {i: refined[k] for k, i in enumerate(ids)}
-        return found
+            unrefined = {i for k, i in enumerate(ids) if not ok[k]}
+        return found, unrefined
 
     def _detect(self, aruco, ids_of_level: list[int], image: np.ndarray, scale: float) -> dict[int, list[np.ndarray]]:
         """Run one detector; real id -> list of corner sets (full-image px, pixel centres kept)."""
@@ -215,51 +233,61 @@ class BundleDetector:
 
     def _find_nested(self, gray: np.ndarray, parent: int, parent_px: np.ndarray, child: int,
                      found: dict[int, np.ndarray]) -> None:
-        """Look for ``child`` in the region its parent's corners predict (a homography from the
-        parent, i.e. interpolated), scaled so the child spans ``nested_roi_side_px``."""
+        """Look for ``child`` where its parent's corners put it (a homography from the parent: an
+        interpolation, accurate), in a region scaled so the child spans ``nested_roi_side_px``."""
         import cv2
 
-        dc = self.cfg.detector
-        h, w = gray.shape
         H = cv2.getPerspectiveTransform(self._corners_N[parent][:, :2].astype(np.float32),
                                         self.calib.undistort_px(parent_px).astype(np.float32))
         ctag = self._tags[child]
         q = ctag.side_m / 2 + QUIET_CELLS * ctag.cell_m
         cx, cy = ctag.center_in_N_m
-        pts_N = np.vstack([self._corners_N[child][:, :2], [[cx - q, cy + q], [cx + q, cy + q], [cx + q, cy - q], [cx - q, cy - q]]])
+        pts_N = np.vstack([self._corners_N[child][:, :2],
+                           [[cx - q, cy + q], [cx + q, cy + q], [cx + q, cy - q], [cx - q, cy - q]]])
         pin = cv2.perspectiveTransform(pts_N.reshape(-1, 1, 2), H).reshape(-1, 2)
         px = self.calib.project_px(np.column_stack([pin, np.ones(len(pin))]) @ self._Kinv.T)
-        side_px = tag_side_px(px[:4])
-        if side_px < dc.nested_min_side_px:
+        if tag_side_px(px[:4]) < self.cfg.detector.nested_min_side_px:
             return  # too small to be of use: stays out of the pose anyway
+        self.counters["nested_passes"] += 1
+        self._find_in_region(gray, child, px[:4], px[4:], found)
+
+    def _find_in_region(self, gray: np.ndarray, tag_id: int, corners_px: np.ndarray, quiet_px: np.ndarray,
+                        found: dict[int, np.ndarray]) -> bool:
+        """Detect ``tag_id`` in the region around its expected corners (``corners_px``, quiet-zone
+        corners ``quiet_px``; distorted px), scaled so the tag spans ``nested_roi_side_px``, with a
+        detector that takes only candidates of about that size (in a small image the full-frame
+        perimeter floor would let every data cell around in as a candidate: ~1 ms instead of ~0.2)."""
+        import cv2
+
+        dc = self.cfg.detector
+        h, w = gray.shape
+        side_px = tag_side_px(corners_px)
+        m = dc.min_distance_to_border_px
+        if np.any(corners_px < m) or np.any(corners_px[:, 0] > w - 1 - m) or np.any(corners_px[:, 1] > h - 1 - m):
+            return False  # (predicted) clipped by the image border
         pad = 4.0 + 0.2 * side_px
-        lo = np.floor(px[4:].min(axis=0) - pad).astype(int)
-        hi = np.ceil(px[4:].max(axis=0) + pad).astype(int) + 1
-        if np.any(px[:4] < dc.min_distance_to_border_px) or np.any(px[:4, 0] > w - 1 - dc.min_distance_to_border_px) \
-                or np.any(px[:4, 1] > h - 1 - dc.min_distance_to_border_px):
-            return  # (predicted) clipped by the image border
-        u0, v0 = np.maximum(lo, 0)
-        u1, v1 = np.minimum(hi, [w, h])
+        u0, v0 = np.maximum(np.floor(quiet_px.min(axis=0) - pad).astype(int), 0)
+        u1, v1 = np.minimum(np.ceil(quiet_px.max(axis=0) + pad).astype(int) + 1, [w, h])
         roi = gray[v0:v1, u0:u1]
-        scale = dc.nested_roi_side_px / side_px
+        scale = dc.nested_roi_side_px / max(side_px, 1.0)
         if abs(scale - 1.0) > 0.05:
             roi = cv2.resize(roi, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR)
         else:
             scale = 1.0
-        k = self._level_of[child]
-        # a candidate must be about the child's size: in a small image the full-frame perimeter
-        # floor would let every data cell of the parent in as a candidate (~1 ms instead of ~0.2)
+        k = self._level_of[tag_id]
         self._roi_params[k].minMarkerPerimeterRate = 0.5 * 4 * dc.nested_roi_side_px / max(roi.shape)
         self._aruco_roi[k].setDetectorParameters(self._roi_params[k])
         hits = self._detect(self._aruco_roi[k], self._level_ids[k], roi, scale)
-        self.counters["nested_passes"] += 1
-        if child in hits:
-            self._merge(found, {child: hits[child]}, (u0, v0))
+        if tag_id in hits:
+            self._merge(found, {tag_id: hits[tag_id]}, (u0, v0))
+            return True
+        return False
 
     # ------------------------------------------------------------------ pose
-    def estimate_pose(self, tags: dict[int, np.ndarray], stamp_s: float = 0.0, seq: int = 0
-                      ) -> tuple[BundlePose | None, str]:
-        """(pose, '') from detected tag corners (id -> (4, 2) distorted px), or (None, reason)."""
+    def estimate_pose(self, tags: dict[int, np.ndarray], stamp_s: float = 0.0, seq: int = 0,
+                      unrefined: set[int] | frozenset[int] = frozenset()) -> tuple[BundlePose | None, str]:
+        """(pose, '') from detected tag corners (id -> (4, 2) distorted px), or (None, reason).
+        unrefined: tags whose corners were not edge-refined (noisier: ``unrefined_corner_sigma_px``)."""
         import cv2
 
         cfg = self.pose_cfg
@@ -302,9 +330,14 @@ class BundleDetector:
         sigma = cfg.corner_sigma_px
         if cfg.corner_sigma_from_residual and dof >= cfg.min_dof_for_residual_sigma:
             sigma = max(sigma, math.sqrt(float(resid @ resid) / dof))
+        # per-residual sigma: unrefined tags' corners are noisier; the fit is unweighted, so its
+        # covariance is the sandwich (J^T J)^-1 J^T S J (J^T J)^-1 (= sigma^2 (J^T J)^-1 when equal)
+        s2 = np.repeat([max(sigma, cfg.unrefined_corner_sigma_px) ** 2 if i in unrefined else sigma**2
+                        for i in ids], 8)
         try:
             info = J.T @ J
-            cov_theta = sigma**2 * np.linalg.inv(info)
+            info_inv = np.linalg.inv(info)
+            cov_theta = info_inv @ (J.T @ (s2[:, None] * J)) @ info_inv
         except np.linalg.LinAlgError:
             return None, "degenerate"
         T = np.eye(6)
@@ -326,11 +359,11 @@ class BundleDetector:
         if problem:
             self.counters["bad_frame"] += 1
             return Detection(frame.stamp_s, None, {}, "bad_frame", (time.perf_counter() - t0) * 1e3, frame.seq)
-        tags = self.detect_tags(to_gray(frame.image))
+        tags, unrefined = self._detect_tags(to_gray(frame.image))
         if not tags:
             pose, reason = None, "no_tags"
         else:
-            pose, reason = self.estimate_pose(tags, frame.stamp_s, frame.seq)
+            pose, reason = self.estimate_pose(tags, frame.stamp_s, frame.seq, unrefined)
         if pose is None:
             self.counters[reason] += 1
         else:

@@ -18,7 +18,9 @@ that is a 2-5 % range error. Here every side of the black border is located inst
    points off by more than 3 median deviations), neighbouring lines are intersected, and the
    corners are distorted back into the image.
 
-A side with too few valid profiles or too little contrast, or a corner that moves further than
+A tag whose cells are narrower than ``min_cell_px`` across any edge (on average along it: far,
+foreshortened tags, where the fits were measured 0.7 px off), a side with
+too few valid profiles or too little contrast, or a corner that moves further than
 ``max_shift_cells`` of a cell (at least ``min_shift_px``, at most ``max_shift_px``), leaves the
 tag's corners as they were (None: the caller counts it).
 """
@@ -62,8 +64,9 @@ class EdgeRefiner:
     def __init__(self, calib: CameraCalibration, *, samples_per_side: int = 16, profile_half_cells: float = 0.5,
                  step_px: float = 0.1, corner_clearance_cells: float = 1.0, min_contrast: float = 10.0,
                  max_shift_cells: float = 0.6, min_shift_px: float = 1.5, max_shift_px: float = 3.0,
-                 cells: int = 8):
+                 min_cell_px: float = 1.6, cells: int = 8):
         self.calib = calib
+        self.min_cell_px = min_cell_px
         self.n = samples_per_side
         self.half_cells = profile_half_cells
         self.step_px = step_px
@@ -102,7 +105,8 @@ class EdgeRefiner:
         p_in, p_out = img_pts[:, 0], img_pts[:, 1]                         # (T, 4, n, 2)
         span = p_out - p_in
         length = np.sqrt(np.sum(span * span, axis=-1))                      # (T, 4, n) px
-        ok &= np.all(length >= 1.0, axis=(1, 2))
+        # a cell narrower than min_cell_px across an edge: the profile cannot reach both plateaus
+        ok &= np.all(length.mean(axis=2) >= self.min_cell_px * 2.0 * self.half_cells, axis=1)
         length = np.maximum(length, 1e-6)
         u = span / length[..., None]
         m = int(min(max(math.ceil(float(length.max()) / self.step_px), 10), 32)) + 1
