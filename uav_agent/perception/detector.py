@@ -11,7 +11,7 @@
    hides the outer tag. One detector per nesting level knows only that level's ids: the
    full-frame pass finds the top-level tags, then each found tag's nested tags are looked for in
    the small region the parent predicts (scaled so the child spans ``nested_roi_side_px``), and
-   only when no top-level tag is found does a half-resolution pass look for the next level.
+   only when no top-level tag is found does a full-frame pass look for the next level.
    An id seen twice is dropped (ambiguous);
 3. each tag's corners are re-located from its four fitted edges (``edges.EdgeRefiner``:
    cornerSubPix alone is biased inward by 0.2-0.6 px on these L-shaped corners);
@@ -167,26 +167,28 @@ class BundleDetector:
 
         Top-down through the nesting levels: a full-frame pass looks for the top-level tags only
         (a dictionary of their ids), then each found tag's nested tags are looked for in a small
-        region predicted from it; only when no top-level tag is found does a pass on the
-        half-resolution image look for the next level (the outer tag clipped: its nested tags are
-        large then)."""
+        region predicted from it; only when no top-level tag is found does a full-frame pass look
+        for the next level (the outer tag clipped: its nested tags are large then; the innermost
+        level at half resolution)."""
         import cv2
 
         found: dict[int, np.ndarray] = {}
         depth = len(self._level_ids)
         start = depth
+        half = None
         for k in range(depth):
-            if k == 0:
-                hits = self._detect(self._aruco_levels[0], self._level_ids[0], gray, 1.0)
+            # a level whose tags hold nested tags is searched at full resolution: at half resolution
+            # its nested tags are at the ambiguous few-pixel size that costs the host tag bits
+            # (measured: the middle tag at ~40 px needed 4-5 corrected bits); a leaf level at half
+            # resolution, each hit then detected again at full resolution around it
+            leaf = not any(self._children.get(i) for i in self._level_ids[k])
+            if k == 0 or not leaf:
+                hits = self._detect(self._aruco_levels[k], self._level_ids[k], gray, 1.0)
             else:
-                if k == 1:
+                if half is None:
                     half = cv2.resize(gray, (gray.shape[1] // 2, gray.shape[0] // 2), interpolation=cv2.INTER_AREA)
-                    scale = half.shape[1] / gray.shape[1]
+                scale = half.shape[1] / gray.shape[1]
                 hits = self._detect(self._aruco_levels[k], self._level_ids[k], half, scale)
-                self.counters["deeper_level_passes"] += 1
-                # corners found at half resolution are ~1-4 px off: detect again at full resolution
-                # around each (the tag scaled to nested_roi_side_px), keep the half-resolution ones
-                # where that fails
                 refound: dict[int, np.ndarray] = {}
                 for i, cs in hits.items():
                     if len(cs) == 1:
@@ -194,6 +196,8 @@ class BundleDetector:
                         quiet = c.mean(axis=0) + (c - c.mean(axis=0)) * (1.0 + 2.0 * QUIET_CELLS / 8.0)
                         self._find_in_region(gray, i, c, quiet, refound)
                 hits = {i: ([refound[i]] if i in refound else cs) for i, cs in hits.items()}
+            if k > 0:
+                self.counters["deeper_level_passes"] += 1
             self._merge(found, hits)
             if found:
                 start = k
@@ -237,6 +241,9 @@ class BundleDetector:
         interpolation, accurate), in a region scaled so the child spans ``nested_roi_side_px``."""
         import cv2
 
+        ratio = self._tags[child].side_m / self._tags[parent].side_m
+        if 1.2 * ratio * tag_side_px(parent_px) < self.cfg.detector.nested_min_side_px:
+            return  # clearly too small (perspective changes sizes within a tag by less than 20 %)
         H = cv2.getPerspectiveTransform(self._corners_N[parent][:, :2].astype(np.float32),
                                         self.calib.undistort_px(parent_px).astype(np.float32))
         ctag = self._tags[child]
@@ -334,17 +341,17 @@ class BundleDetector:
         # covariance is the sandwich (J^T J)^-1 J^T S J (J^T J)^-1 (= sigma^2 (J^T J)^-1 when equal)
         s2 = np.repeat([max(sigma, cfg.unrefined_corner_sigma_px) ** 2 if i in unrefined else sigma**2
                         for i in ids], 8)
-        try:
-            info = J.T @ J
-            info_inv = np.linalg.inv(info)
-            cov_theta = info_inv @ (J.T @ (s2[:, None] * J)) @ info_inv
-        except np.linalg.LinAlgError:
+        info = J.T @ J
+        w, V = np.linalg.eigh(info)
+        if not (np.all(np.isfinite(w)) and w[0] > 1e-14 * w[-1] > 0.0):
             return None, "degenerate"
+        info_inv = (V / w) @ V.T
+        cov_theta = info_inv @ (J.T @ (s2[:, None] * J)) @ info_inv
         T = np.eye(6)
         T[:3, :3] = so3_left_jacobian(rvec)
         cov = T @ cov_theta @ T.T
         cov = 0.5 * (cov + cov.T)
-        if not np.all(np.isfinite(cov)) or np.linalg.eigvalsh(cov).min() <= 0.0 or np.linalg.cond(info) > 1e14:
+        if not np.all(np.isfinite(cov)):
             return None, "degenerate"
         uv = (self.calib.fx_px * tvec[0] / tvec[2], self.calib.fy_px * tvec[1] / tvec[2])
         return BundlePose(stamp_s=stamp_s, R_C_N=R_C_N, p_N_in_C=tvec.copy(), cov=cov, uv_px=(float(uv[0]), float(uv[1])),

@@ -9,7 +9,7 @@ that is a 2-5 % range error. Here every side of the black border is located inst
    (half a cell outside) to the middle of the black border (half a cell inside), a cell clear of
    the corners (blur rounds them); they are sampled bilinearly (``cv2.remap``);
 2. coarse: where a profile crosses the mid level between the side's black and white levels (the
-   medians at the profiles' ends); fine: with the profile re-centred there, the edge from the
+   medians of the profiles' extremes); fine: with the profile re-centred there, the edge from the
    profile's area (its far end minus its white length, trapezoidal): exact for a pixel-integrated
    edge whatever its sub-pixel phase, where the crossing alone is off by up to ~0.1 px, and
    unbiased under any symmetric blur;
@@ -123,10 +123,13 @@ class EdgeRefiner:
             e = np.partition(prof[..., [0, -1]], half_n, axis=2)[:, :, half_n]   # medians (T, 4, 2)
             return e[..., 0], e[..., 1], np.all(e[..., 1] - e[..., 0] >= self.min_contrast, axis=1)
 
-        # coarse: the crossing of the mid level nearest the profile's centre
+        # coarse: the crossing of the mid level nearest the profile's centre; levels from each
+        # profile's extremes (its ends may still lie off the border / quiet zone when the start
+        # corners are a pixel off on a small tag)
         prof = profiles(p_in)
-        black, white, good = levels(prof)
-        ok &= good
+        ext = np.partition(np.stack([prof.min(axis=-1), prof.max(axis=-1)], axis=-1), half_n, axis=2)[:, :, half_n]
+        black, white = ext[..., 0], ext[..., 1]
+        ok &= np.all(white - black >= self.min_contrast, axis=1)
         level = 0.5 * (black + white)
         above = prof > level[..., None, None]
         change = above[..., 1:] & ~above[..., :-1]
@@ -137,9 +140,14 @@ class EdgeRefiner:
         p1 = np.take_along_axis(prof, j + 1, axis=-1)[..., 0]
         frac = np.clip((level[..., None] - p0) / np.where(p1 != p0, p1 - p0, 1.0), 0.0, 1.0)
         s_cross = (j[..., 0] + frac) * (length / (m - 1))                    # px from the black end
-        # fine: the same profile shifted to put the crossing in its middle, edge from its area
+        # fine: the same profile shifted to put the crossing in its middle, edge from its area (the
+        # first profile serves when every crossing is already 1.5 px or more from both ends)
         shift = s_cross - 0.5 * length
-        prof2 = profiles(p_in + shift[..., None] * u)
+        if np.all(0.5 * length - np.abs(shift) >= 1.5):
+            shift = np.zeros_like(shift)
+            prof2 = prof
+        else:
+            prof2 = profiles(p_in + shift[..., None] * u)
         black2, white2, good = levels(prof2)
         ok &= good
         f = (prof2 - black2[..., None, None]) / np.maximum(white2 - black2, 1e-9)[..., None, None]
