@@ -10,7 +10,8 @@
 #
 # Why these sizes, for the simulated camera (fx = 241 px, fy = 228 px, 640 x 480):
 # - outer 0.50 m, for range: at 5 m it spans 241 * 0.5 / 5 = 24 px, 3 px per cell, about the least
-#   the detector decodes reliably (measured: detected from 0.5 m to 5 m and beyond, README);
+#   the detector decodes and locates well (measured, uav_agent/perception/README.md: found from
+#   0.5 m to 5 m at view tilts up to 60 deg, position error <= 0.6 cm up to 45 deg);
 #   it fills 241 x 228 px at 0.5 m, so it is still whole at 0.5 m when centred, and with its
 #   quiet zone (0.625 m) it fits the deck of a UGV with a 0.5 m track (configs/vehicle.yaml).
 # - middle 0.10 m, for close range: 24 px at 1 m, 48 px at 0.5 m, 120 px at 0.2 m, so the bundle
@@ -18,19 +19,18 @@
 # - inner 0.02 m, for the last 0.1-0.3 m (landing): 48 px at 0.1 m.
 #
 # Why these ids (outer 27, middle 379, inner 492, all at yaw 0): a nested tag is read by the tag
-# around it as its central 2 x 2 cells -- while the nested tag is too small to resolve, each of
-# those cells averages one quadrant of it (quiet zone + border + a 3 x 3 block of data). The ids
-# were searched (all 587 x 4 rotations) so that (a) each quadrant of the middle and of the inner
-# tag is as far from half white as Tag36h11 allows (3 x 3 data blocks with <= 3 or >= 6 white
-# cells: the read is black resp. white, never a coin toss), and (b) the outer tag's central bits
-# equal what the middle reads as, and the middle's central bits what the inner reads as. On
-# synthetic views at 3-4.5 m (outer) and 0.6-0.9 m (middle), up to 50 deg tilted, the outer tag
-# shows 0.28 bit errors per frame on average and at most 2 (correctable: 36h11 corrects 3 at
-# OpenCV's default error_correction_rate), the middle 0.64 / 2; random ids: 1.4-1.6 and up to 3,
-# the best ids of a purely geometric model: 0.9 and up to 4 (tests/perception/test_bundle.py
-# checks the bits, test_detector.py the detections). Once the nested tag is resolved and read,
-# the detector's second pass restores the outer tag's own central cells
-# (uav_agent/perception/detector.py).
+# around it as that tag's central 2 x 2 cells -- while the nested tag is too small to resolve, each
+# of those cells averages one quadrant of it (quiet zone + border + a 3 x 3 block of data). The ids
+# were searched (all 587 ids x 4 rotations) so that (a) every quadrant of the middle and of the
+# inner tag is as far from half white as Tag36h11 allows (3 x 3 blocks with <= 3 or >= 6 white
+# cells: read as black resp. white, never a coin toss), and (b) the outer tag's central bits equal
+# what the middle tag reads as, and the middle's central bits what the inner reads as. Measured
+# with the real detector on synthetic views at 3-5 m (the middle tag a few pixels wide): the outer
+# tag reads with 0 corrected bits in 14 of 18 views, with <= 1 in 17, <= 2 in all 18 (36h11
+# corrects 3 at OpenCV's default error_correction_rate); an outer id with the opposite central bits
+# reads with <= 2 in only 2 of 18 (tests/perception/test_bundle.py checks both).
+# OpenCV 5.1 never identifies a tag that contains an identified tag; the detector therefore looks
+# for each nesting level with a dictionary of that level's ids only (uav_agent/perception/detector.py).
 family: tag36h11
 tags:
   - id: 27
