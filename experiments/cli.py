@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     "ugv_agent.cli",
     "uav_agent.cli",
     "common.deploy_cli",
+    "uav_agent.perception.cli",
 )
 # modules whose ``extend(subparsers)`` adds subcommands to parsers registered above
 EXTENSION_MODULES = ("experiments.predictor_cli",)
