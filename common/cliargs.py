@@ -149,3 +149,17 @@ def config_file(text: str) -> Path:
                 raise argparse.ArgumentTypeError(f"not a file: {text!r}")
             return p
     raise argparse.ArgumentTypeError(f"no such file: {text!r} (looked here and in configs/)")
+
+
+def bounded_text(max_length: int) -> Callable[[str], str]:
+    """A type: text of at most ``max_length`` characters, printable."""
+
+    def parse(text: str) -> str:
+        if len(text) > max_length:
+            raise argparse.ArgumentTypeError(f"at most {max_length} characters, got {len(text)}")
+        if not text.isprintable():
+            raise argparse.ArgumentTypeError("expected printable text")
+        return text
+
+    parse.__name__ = parse.__qualname__ = "bounded_text"
+    return parse

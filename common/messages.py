@@ -236,6 +236,37 @@ class SimUGVTruth(Message):
     yaw_rate_cmd_rad_s: Rate = 0.0
 
 
+class SimUAVTruth(Message):
+    """Simulator only: the UAV's truth at ``stamp_s``, for scoring a loopback run; never consumed
+    by an agent. t_sim_s: simulated time (s); p_B_in_W, v_B_in_W (3,) m, m/s; q_W_B wxyz;
+    gimbal_angle (rad); p_B_in_N (3,) m and q_N_B wxyz relative to the UGV; u_I, v_I: N's origin
+    projected in the image (px from the principal point; None when it is behind the camera);
+    visible: inside the image and in front; horizontal_distance_m to the UGV; armed, mode: the
+    simulated autopilot's state (PX4 mode name); offboard_setpoint_gap_max_s: the longest gap
+    between two setpoints received while in OFFBOARD since the last message (s)."""
+
+    t_sim_s: Annotated[float, Field(ge=0.0, le=1.0e9)]
+    p_B_in_W: tuple[Position, Position, Position]
+    v_B_in_W: tuple[Speed, Speed, Speed]
+    q_W_B: tuple[UnitComponent, UnitComponent, UnitComponent, UnitComponent]
+    gimbal_angle: Annotated[float, Field(ge=-math.pi, le=math.pi)]
+    p_B_in_N: tuple[Position, Position, Position]
+    q_N_B: tuple[UnitComponent, UnitComponent, UnitComponent, UnitComponent]
+    u_I: Annotated[float, Field(ge=-1.0e6, le=1.0e6)] | None = None
+    v_I: Annotated[float, Field(ge=-1.0e6, le=1.0e6)] | None = None
+    visible: bool = False
+    horizontal_distance_m: Annotated[float, Field(ge=0.0, le=1.0e7)] = 0.0
+    armed: bool = False
+    mode: ShortText = ""
+    offboard_setpoint_gap_max_s: Annotated[float, Field(ge=0.0, le=1.0e6)] = 0.0
+
+    @model_validator(mode="after")
+    def _norms(self) -> "SimUAVTruth":
+        _unit_norm(self.q_W_B, "q_W_B")
+        _unit_norm(self.q_N_B, "q_N_B")
+        return self
+
+
 # --------------------------------------------------------------------------------------------
 # UAV
 # --------------------------------------------------------------------------------------------
@@ -332,6 +363,49 @@ class UGVMotionForecast(Message):
     def _same_length(self) -> "UGVMotionForecast":
         if len(self.a_x) != len(self.omega_z):
             raise ValueError(f"a_x ({len(self.a_x)}) and omega_z ({len(self.omega_z)}) differ in length")
+        return self
+
+
+MAX_PLAN_STEPS = 200
+
+
+class UAVStateEstimate(Message):
+    """The UAV agent's belief at ``stamp_s`` (its control cycle): x (13,) the relative state in
+    ``common.model``'s layout (p_B_in_N m, v_B_in_N m/s, q_N_B wxyz, u_I, v_I px, gimbal_angle
+    rad) the controller used; p_ref, v_ref (3,) the reference relative position/velocity of B in N
+    at ``stamp_s`` (m, m/s); target_visible, time_since_seen_s (s; None before the first sight);
+    mode: 'nominal' | 'degraded' | 'failsafe'; phase: the flight sequence's phase; estimator:
+    the estimator's status ('' with truth perception); ``valid`` False while there is no state."""
+
+    x: list[Annotated[float, Field(ge=-1.0e7, le=1.0e7)]] = Field(min_length=13, max_length=13)
+    p_ref: tuple[Position, Position, Position]
+    v_ref: tuple[Speed, Speed, Speed]
+    target_visible: bool = False
+    time_since_seen_s: Annotated[float, Field(ge=0.0, le=1.0e9)] | None = None
+    mode: ShortText = "nominal"
+    phase: ShortText = ""
+    estimator: ShortText = ""
+
+
+class MPCPlan(Message):
+    """The MPC's plan at ``stamp_s``: the planned relative positions of B in N at stamp + k dt_s,
+    k = 0..H (m), the planned gimbal angles (rad), the step's status ('ok', 'fallback_shift',
+    'fallback_hover', ...), its solve time (ms) and OSQP iterations."""
+
+    MAX_PAYLOAD_BYTES: ClassVar[int] = 64 * 1024
+
+    dt_s: float = Field(gt=0.0, le=10.0)
+    p_B_in_N: list[tuple[Position, Position, Position]] = Field(min_length=1, max_length=MAX_PLAN_STEPS + 1)
+    gimbal_angle: list[Annotated[float, Field(ge=-10.0, le=10.0)]] = Field(min_length=1,
+                                                                           max_length=MAX_PLAN_STEPS + 1)
+    status: ShortText = "ok"
+    solve_ms: float = Field(0.0, ge=0.0, le=1.0e6)
+    iterations: Count = 0
+
+    @model_validator(mode="after")
+    def _same_length(self) -> "MPCPlan":
+        if len(self.p_B_in_N) != len(self.gimbal_angle):
+            raise ValueError("p_B_in_N and gimbal_angle differ in length")
         return self
 
 

@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "sim.cli",
     "ugv_agent.cli",
     "uav_agent.cli",
+    "uav_agent.agent_cli",
     "common.deploy_cli",
     "uav_agent.perception.cli",
 )

@@ -40,10 +40,10 @@ from sim.gimbal import GimbalServo
 from sim.metrics import TrialExit, TrialMetrics, compute_metrics
 from sim.quadrotor import QuadrotorPlant
 from sim.scenario import Scenario, initial_state, ugv_command_at
-from sim.sensors import OdometryMotionSource, RelativeTruth, Sensors, relative_truth
+from sim.sensors import AutopilotSensor, OdometryMotionSource, RelativeTruth, Sensors, relative_truth
 from sim.ugv import UGVPlant, WheelEncoders
-from uav_agent.pipeline import Perception, UAVPipeline
-from uav_agent.setpoint import SetpointLimits
+from uav_agent.perception.types import CameraFrame
+from uav_agent.pipeline import Perception, UAVPipeline, make_pipeline
 
 ControllerFactory = Callable[[Reference], Controller]
 
@@ -92,10 +92,11 @@ def _finite_command(cmd: Command) -> bool:
 
 
 def build_pipeline(controller: Controller, vehicle: VehicleConfig, sim_cfg: SimConfig,
-                   perception: Perception | str = Perception.TRUTH) -> UAVPipeline:
-    """The UAV pipeline around ``controller`` as the simulator hosts it."""
-    limits = SetpointLimits.from_vehicle(vehicle, sim_cfg.rates.controller_period_s)
-    return UAVPipeline(controller, perception, limits, ugv_history_s=sim_cfg.ugv_motion.history_s)
+                   perception: Perception | str = Perception.TRUTH, perception_setup=None) -> UAVPipeline:
+    """The UAV pipeline around ``controller`` as the simulator hosts it (``tags``: with the
+    detector of ``perception_setup`` and the estimator of configs/estimator.yaml)."""
+    return make_pipeline(controller, vehicle, perception, sim_cfg.rates.controller_period_s,
+                         sim_cfg.ugv_motion.history_s, perception_setup=perception_setup)
 
 
 class SimWorld:
@@ -135,10 +136,13 @@ class SimWorld:
 
 class TrialSensors:
     """What reaches the UAV: UGV-motion messages (truth + noise, or the UGV agent's odometry on
-    the encoders), and with ``truth`` perception the measured relative state (``Sensors``)."""
+    the encoders); with ``truth`` perception the measured relative state (``Sensors``); with
+    ``tags`` the rendered camera frames (``sim.render``: captured at 30 Hz on controller steps,
+    delivered after their latency), the autopilot's attitude and rates and the gimbal's angle
+    feedback (``AutopilotSensor``)."""
 
     def __init__(self, world: SimWorld, vehicle: VehicleConfig, sim_cfg: SimConfig, streams: dict,
-                 perception: Perception):
+                 perception: Perception, perception_setup=None):
         rates = sim_cfg.rates
         self.motion_every = max(1, int(round(rates.controller_hz / rates.ugv_motion_hz)))
         self.period = rates.controller_period_s
@@ -147,6 +151,18 @@ class TrialSensors:
         self.odometry = (OdometryMotionSource(world.encoders, world.ugv.state, sim_cfg)
                          if sim_cfg.ugv_motion.source == "odometry" else None)
         self.ticks: list[tuple[float, int, int]] = []
+        self.render_ms: list[float] = []
+        if perception is Perception.TAGS:
+            from sim.render import CameraSchedule, FrameDelay
+            from sim.render.camera import make_renderer
+
+            self.renderer = make_renderer(perception_setup, sim_cfg, streams["camera"])
+            self.schedule = CameraSchedule.from_config(rates, sim_cfg.render)
+            self.frames = FrameDelay(self.schedule, streams["camera"])
+            self.autopilot = AutopilotSensor(sim_cfg, streams["autopilot"])
+            self.p_C_in_B = np.asarray(vehicle.gimbal.p_C_in_B_m, dtype=float)
+            self.exposure_s = sim_cfg.render.exposure.exposure_time_s
+            self._seq = 0
 
     def sense(self, k: int, t_s: float, world: SimWorld, truth: RelativeTruth, pipeline: UAVPipeline) -> None:
         if k % self.motion_every == 0:
@@ -158,6 +174,26 @@ class TrialSensors:
             pipeline.on_ugv_motion(msg)
         if self.perception is Perception.TRUTH:
             pipeline.on_relative_state(self.sensors.observe(t_s, truth))
+        else:
+            self._sense_tags(k, t_s, world, pipeline)
+
+    def _sense_tags(self, k: int, t_s: float, world: SimWorld, pipeline: UAVPipeline) -> None:
+        from sim.render import world_from_truth
+
+        qs, us, g = world.quad.state, world.ugv.state, world.gimbal
+        (t_a, q_W_B, omega_B), (t_g, angle) = self.autopilot.sample(t_s, qs.q_W_B, qs.omega_B, g.angle_rad)
+        pipeline.on_attitude(t_a, q_W_B, omega_B)
+        pipeline.on_gimbal(t_g, angle)
+        if self.schedule.is_capture_step(k):
+            r0 = time.perf_counter()
+            rw = world_from_truth(t_s, qs.p_B_in_W, qs.v_B_in_W, qs.q_W_B, qs.omega_B, g.angle_rad, g.rate_rad_s,
+                                  self.p_C_in_B, us.p_N_in_W, us.yaw_rad, us.v_N_in_W, us.omega_z)
+            image = self.renderer.render(rw)
+            self.render_ms.append(1e3 * (time.perf_counter() - r0))
+            self.frames.push(k, CameraFrame(stamp_s=t_s, image=image, seq=self._seq, source="sim_camera"))
+            self._seq += 1
+        for _, frame in self.frames.pop_due(k):
+            pipeline.on_frame(frame)
 
     def after_plant(self, k: int, world: SimWorld) -> None:
         """Read the encoders at the UGV-motion rate (the reading stamped at the period's end)."""
@@ -228,18 +264,26 @@ def run_trial(
     record: bool = True,
     progress: Callable[[float], None] | None = None,
     perception: Perception | str = Perception.TRUTH,
+    perception_setup=None,
 ) -> TrialResult:
     """Run one trial; see the module docstring. ``record=False`` keeps only the series the metrics
     use (see TrialResult) and skips the rest of the recording. ``progress(t_s)``, if given, is
-    called once per controller period with the simulated time (for progress bars)."""
+    called once per controller period with the simulated time (for progress bars).
+    ``perception``: 'truth' (the measurement model) or 'tags' (rendered frames, the detector and
+    the estimator; ``perception_setup``: a ``uav_agent.perception.setup.PerceptionSetup``,
+    default configs/perception.yaml's)."""
     wall0 = time.perf_counter()
     reference = scenario.build_reference()
     ctrl = _as_controller(controller_factory_or_controller, reference)
     perception = Perception(perception)
-    pipeline = build_pipeline(ctrl, vehicle, sim_cfg, perception)
+    if perception is Perception.TAGS and perception_setup is None:
+        from uav_agent.perception.setup import load_perception
+
+        perception_setup = load_perception()
+    pipeline = build_pipeline(ctrl, vehicle, sim_cfg, perception, perception_setup)
     streams = scenario.streams()
     world = SimWorld(scenario, vehicle, sim_cfg, streams)
-    sensors = TrialSensors(world, vehicle, sim_cfg, streams, perception)
+    sensors = TrialSensors(world, vehicle, sim_cfg, streams, perception, perception_setup)
     period = sim_cfg.rates.controller_period_s
     n_steps = int(round(scenario.duration_s / period))
     K = n_steps + 1
@@ -312,6 +356,9 @@ def run_trial(
         "plant_ms_p50": _pct(plant_ms, 50),
         "wall_s": time.perf_counter() - wall0,
     }
+    if sensors.render_ms:
+        timing["render_ms_p50"] = _pct(sensors.render_ms, 50)
+        timing["render_ms_p99"] = _pct(sensors.render_ms, 99)
     return TrialResult(
         scenario=scenario.name,
         controller=getattr(ctrl, "name", type(ctrl).__name__),

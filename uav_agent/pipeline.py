@@ -128,11 +128,12 @@ class _AngleHistory:
 
 
 def make_pipeline(controller: Controller, vehicle, perception: Perception | str, period_s: float,
-                  ugv_history_s: float = 1.0, perception_cfg=None, estimator_cfg=None) -> UAVPipeline:
+                  ugv_history_s: float = 1.0, perception_setup=None, estimator_cfg=None) -> UAVPipeline:
     """The pipeline with its parts for ``perception``: for ``tags`` the bundle detector
-    (``perception_cfg``: a ``PerceptionConfig``, default configs/perception.yaml, with its
-    calibration and bundle files) and the relative-state estimator (``estimator_cfg``, default
-    configs/estimator.yaml). ``period_s``: the control period (s) the setpoint sanitizer uses."""
+    (``perception_setup``: a ``uav_agent.perception.setup.PerceptionSetup``, or a path to its YAML;
+    default configs/perception.yaml with its calibration and bundle files) and the relative-state
+    estimator (``estimator_cfg``, default configs/estimator.yaml). ``period_s``: the control
+    period (s) the setpoint sanitizer uses."""
     perception = Perception(perception)
     limits = SetpointLimits.from_vehicle(vehicle, period_s)
     if perception is Perception.TRUTH:
@@ -141,7 +142,7 @@ def make_pipeline(controller: Controller, vehicle, perception: Perception | str,
     from uav_agent.perception.detector import BundleDetector
     from uav_agent.perception.setup import load_perception
 
-    parts = load_perception(perception_cfg)
+    parts = perception_setup if hasattr(perception_setup, "calibration") else load_perception(perception_setup)
     detector = BundleDetector(parts.bundle, parts.calibration, parts.config)
     estimator = RelativeStateEstimator(estimator_cfg or load_estimator_config(), vehicle)
     return UAVPipeline(controller, perception, limits, ugv_history_s, detector=detector, estimator=estimator)

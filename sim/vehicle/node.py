@@ -22,6 +22,7 @@ import logging
 import math
 import threading
 import time
+from dataclasses import dataclass
 from typing import Callable
 
 from common.config import VehicleConfig
@@ -29,7 +30,6 @@ from common.rate import RateLoop
 from common.transport import Transport
 from sim.config import SimConfig
 from sim.scenario import Scenario, initial_state
-VEHICLE_ROLE = "sim_vehicle"  # liveliness role of the simulated vehicle (the ACL allows sim, sim_ugv, sim_vehicle)
 from sim.ugv_node import SimUGVNode
 from sim.vehicle.config import VehicleSimConfig
 from sim.vehicle.endpoint import MavlinkEndpoint
@@ -42,6 +42,7 @@ MAX_CATCH_UP_S = 0.5
 DUE_EPS = 1e-3
 HOUSEKEEPING_S = 1.0
 FrameSink = Callable[[WorldState], None]
+VEHICLE_ROLE = "sim_vehicle"  # liveliness role of the simulated vehicle (the ACL allows sim, sim_ugv, sim_vehicle)
 
 
 class SimVehicleNode:
@@ -63,6 +64,7 @@ class SimVehicleNode:
             self.endpoint.close()
             raise
         self.frame_sinks: list[FrameSink] = []
+        self.tick_hooks: list[Callable[[], None]] = []  # called once per loop tick, after the physics
         self.frame_period_s = 1.0 / cfg.frame_rate_hz
         self._next_frame_s = 0.0
         self.steps = 0
@@ -110,6 +112,12 @@ class SimVehicleNode:
             if v.t_s + 1e-9 >= self._next_frame_s:
                 self._next_frame_s += self.frame_period_s
                 self._emit_frame()
+        for hook in self.tick_hooks:
+            try:
+                hook()
+            except Exception:  # noqa: BLE001 - an output's bug must not stop the vehicle
+                self.sink_errors += 1
+                log.exception("sim vehicle: tick hook %r failed", hook)
         if now >= self._next_housekeeping:
             self._next_housekeeping = now + HOUSEKEEPING_S
             self.endpoint.tick()
@@ -157,13 +165,68 @@ class SimVehicleNode:
         self.endpoint.close()
 
 
+@dataclass(frozen=True)
+class VehicleOutputs:
+    """The Zenoh outputs besides the UGV's (``sim.vehicle.outputs``): the camera of UAV ``uav_id``
+    (``camera``: render and publish frames; ``perception_config``: the calibration and bundle
+    files the agent's detector reads too), its truth at ``truth_rate_hz``, and Rerun telemetry
+    (``telemetry``: a ``TelemetryConfig``, off by default)."""
+
+    uav_id: str = "uav1"
+    camera: bool = True
+    perception_config: str = "perception.yaml"
+    truth_rate_hz: float = 50.0
+    telemetry: object | None = None
+
+
+def attach_outputs(node: SimVehicleNode, vehicle: VehicleConfig, sim_cfg: SimConfig, outputs: VehicleOutputs,
+                   rng) -> list:
+    """Wire the camera, truth and telemetry outputs to ``node``; returns what must be closed."""
+    from sim.vehicle.outputs import CameraPublisher, TruthPublisher
+
+    closables = []
+    sim_tele = None
+    if outputs.telemetry is not None and outputs.telemetry.enabled:
+        from common.telemetry import Telemetry
+        from sim.telemetry import SimTelemetry
+
+        core = Telemetry(outputs.telemetry, node="sim")
+        closables.append(core)
+        sim_tele = SimTelemetry(core)
+    truth = TruthPublisher(node.transport, outputs.uav_id, vehicle, outputs.truth_rate_hz, sim_tele)
+    camera = None
+    if outputs.camera and node.transport is not None:
+        from uav_agent.perception.setup import load_perception
+
+        parts = load_perception(outputs.perception_config)
+        camera = CameraPublisher(node.transport, outputs.uav_id, vehicle, sim_cfg, parts, rng, node._wall)
+        node.frame_sinks.append(camera)
+
+    def tick() -> None:
+        if node.ugv is None:
+            return
+        world = node.vehicle.world_state(node.ugv.plant.state)
+        if truth.due(world):
+            truth.publish(world, node.vehicle.pop_setpoint_gap())
+        if camera is not None:
+            camera.flush()
+
+    node.tick_hooks.append(tick)
+    return closables
+
+
 def main(scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, cfg: VehicleSimConfig,
          transport: Transport | None, robot_id: str, duration_s: float | None = None,
-         stop: threading.Event | None = None) -> int:
-    """Run the simulated vehicle (the caller owns and closes the transport); returns 0."""
+         stop: threading.Event | None = None, outputs: VehicleOutputs | None = None) -> int:
+    """Run the simulated vehicle (the caller owns and closes the transport); returns 0.
+    ``outputs``: the camera / truth / telemetry outputs (default: camera and truth on when there
+    is a transport)."""
     if transport is not None:
         transport.declare_liveliness(VEHICLE_ROLE, robot_id)
     node = SimVehicleNode(scenario, vehicle, sim_cfg, cfg, transport, robot_id)
+    closables = []
+    if transport is not None:
+        closables = attach_outputs(node, vehicle, sim_cfg, outputs or VehicleOutputs(), scenario.streams()["camera"])
     ep = cfg.endpoint
     log.info("sim vehicle: MAVLink on udp %s:%d -> %s:%d (system %d%s), start %s, scenario %s (%.0f s)%s",
              node.endpoint.listen_addr[0], node.endpoint.listen_addr[1], ep.send_to_host, ep.send_to_port,
@@ -173,6 +236,8 @@ def main(scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, cfg: Ve
         stats = node.run(stop=stop, duration_s=duration_s)
     finally:
         node.close()
+        for c in closables:
+            c.close()
     c = node.counters()
     log.info("sim vehicle done: t_sim %.2f s, %d steps, %d overruns, %d re-anchors, mode %s, %s; mavlink %s",
              node.vehicle.t_s, node.steps, int(stats["overruns"]), node.reanchored, node.vehicle.mode.name,
@@ -181,4 +246,4 @@ def main(scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, cfg: Ve
     return 0
 
 
-__all__ = ["FrameSink", "SimVehicleNode", "WorldState", "main", "px4"]
+__all__ = ["FrameSink", "SimVehicleNode", "VehicleOutputs", "WorldState", "attach_outputs", "main", "px4"]

@@ -182,6 +182,8 @@ class SimVehicle:
         self.command = (0.0, np.zeros(3))
         self.armed_time_s = 0.0
         self.entered_offboard = False
+        self._last_sp_wall: float | None = None
+        self._gap_max_s = 0.0
         self._flown_mode: px4.Px4Mode | None = None
         self._last_thrust = 0.0
         self._v_prev = s.v_B_in_W.copy()
@@ -332,6 +334,23 @@ class SimVehicle:
             self.offboard_sp = ("rates", T, w)
         self.counts["setpoints"] += 1
         self.commander.setpoint_received(self.t_s)
+        self._track_setpoint_gap()
+
+    def _track_setpoint_gap(self) -> None:
+        """The longest wall-clock gap between two setpoints received in OFFBOARD (``pop_setpoint_gap``)."""
+        now = self._wall()
+        if self.mode.is_offboard and self._last_sp_wall is not None:
+            self._gap_max_s = max(self._gap_max_s, now - self._last_sp_wall)
+        self._last_sp_wall = now
+
+    def pop_setpoint_gap(self) -> float:
+        """The longest gap (s) between OFFBOARD setpoints since the last call; while in OFFBOARD the
+        time since the latest setpoint counts too (a stream that stopped is a growing gap)."""
+        gap = self._gap_max_s
+        if self.mode.is_offboard and self._last_sp_wall is not None:
+            gap = max(gap, self._wall() - self._last_sp_wall)
+        self._gap_max_s = 0.0
+        return gap
 
     def _on_set_position_target(self, m) -> None:
         if not self._for_us(m.target_system, m.target_component):

@@ -64,6 +64,8 @@ KIND_OF_TYPE = {
     "telemetry_connect": "rerun_url",
     "telemetry_rrd": "rrd_file",
     "telemetry_recording_id": "recording_id",
+    "mavlink_connection": "mavlink_connection",
+    "bounded_text": "text_256",
 }
 
 # (command..., option) -> kind, for options the walker cannot classify from their type
@@ -141,6 +143,8 @@ def bad_values(kind: str, action: argparse.Action, scratch: Path) -> list[str]:
         "rerun_url": ["http://127.0.0.1:9876", "nonsense"],
         "rrd_file": [a_dir, str(scratch / "does-not-exist" / "x.rrd"), str(scratch / "x.txt")],
         "recording_id": ["has space"],
+        "mavlink_connection": ["nonsense:x", "udpin:10.1.2.3:14540"],
+        "text_256": ["x" * 300],
     }[kind]
 
 

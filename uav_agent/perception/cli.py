@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common import cliargs
 from common.bundle import DEFAULT_BUNDLE, MAX_TOP_VIEW_PX, load_bundle, render_bundle_top_view, top_view_shape
 from common.camera import DEFAULT_CALIBRATION, CalibrationError, load_calibration
 from common.config import ConfigError
@@ -31,20 +32,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     b = tsub.add_parser("bundle", help="render the bundle's top view to print at scale (PNG)",
                         description="Image centre = N's origin, right = +x_N, up = +y_N, white outside the "
                                     "tags; the image spans the tags' quiet zones plus --margin-m.")
-    b.add_argument("--out", type=Path, required=True, help="image file to write (.png)")
-    b.add_argument("--px-per-m", type=float, required=True,
+    b.add_argument("--out", type=cliargs.output_file, required=True, help="image file to write (.png)")
+    b.add_argument("--px-per-m", type=cliargs.positive_float, required=True,
                    help="scale in pixels per metre (e.g. 11811 = 300 dpi); no default")
-    b.add_argument("--bundle", default=DEFAULT_BUNDLE, help=f"bundle layout YAML (default: configs/{DEFAULT_BUNDLE})")
-    b.add_argument("--margin-m", type=float, default=0.0,
+    b.add_argument("--bundle", type=cliargs.config_file, default=DEFAULT_BUNDLE,
+                   help=f"bundle layout YAML (default: configs/{DEFAULT_BUNDLE})")
+    b.add_argument("--margin-m", type=cliargs.nonneg_float, default=0.0,
                    help="extra white border around the quiet zones, m (default 0)")
     b.set_defaults(func=_bundle)
 
     d = tsub.add_parser("detect", help="detect the bundle in an image; print its pose in the camera")
-    d.add_argument("--image", type=Path, required=True, help="image file (any format OpenCV reads)")
-    d.add_argument("--calib", default=DEFAULT_CALIBRATION,
+    d.add_argument("--image", type=cliargs.existing_file, required=True, help="image file (any format OpenCV reads)")
+    d.add_argument("--calib", type=cliargs.config_file, default=DEFAULT_CALIBRATION,
                    help=f"OpenCV calibration file (cv2.FileStorage; default: configs/{DEFAULT_CALIBRATION})")
-    d.add_argument("--bundle", default=None, help="bundle layout YAML (default: the perception config's, configs/bundle.yaml)")
-    d.add_argument("--config", default="perception.yaml",
+    d.add_argument("--bundle", type=cliargs.config_file, default=None,
+                   help="bundle layout YAML (default: the perception config's, configs/bundle.yaml)")
+    d.add_argument("--config", type=cliargs.config_file, default="perception.yaml",
                    help="perception config: detector and pose parameters (default: configs/perception.yaml)")
     d.add_argument("--json", action="store_true",
                    help="print exactly one JSON object on stdout: detected, p_N_in_C_m (m), q_C_N_wxyz, "
