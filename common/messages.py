@@ -375,7 +375,9 @@ class UAVStateEstimate(Message):
     rad) the controller used; p_ref, v_ref (3,) the reference relative position/velocity of B in N
     at ``stamp_s`` (m, m/s); target_visible, time_since_seen_s (s; None before the first sight);
     mode: 'nominal' | 'degraded' | 'failsafe'; phase: the flight sequence's phase; estimator:
-    the estimator's status ('' with truth perception); ``valid`` False while there is no state."""
+    the estimator's status ('' with truth perception); loop_ms, mpc_ms, detect_ms: timings (ms) of
+    the previous control cycle, its MPC step and the latest frame's detection; ``valid`` False
+    while there is no state."""
 
     x: list[Annotated[float, Field(ge=-1.0e7, le=1.0e7)]] = Field(min_length=13, max_length=13)
     p_ref: tuple[Position, Position, Position]
@@ -385,6 +387,9 @@ class UAVStateEstimate(Message):
     mode: ShortText = "nominal"
     phase: ShortText = ""
     estimator: ShortText = ""
+    loop_ms: float = Field(0.0, ge=0.0, le=1.0e6, description="the previous control cycle's duration (ms)")
+    mpc_ms: float = Field(0.0, ge=0.0, le=1.0e6, description="the MPC's share of it (ms)")
+    detect_ms: float = Field(0.0, ge=0.0, le=1.0e6, description="the latest frame's detection (ms)")
 
 
 class MPCPlan(Message):

@@ -295,7 +295,8 @@ class StatusReporter:
             self.publisher.put(status)
         self.published += 1
         self.last = status
-        text = " ".join(f"{k}={v}" for k, v in sorted(counters.items()))
-        bad = {k: v for k, v in notes.items() if v != "ok"}
+        # the log line keeps what is not zero (the message carries every counter)
+        text = " ".join(f"{k}={v}" for k, v in sorted(counters.items()) if v) or "(all counters 0)"
+        bad = {k: v for k, v in notes.items() if v not in ("ok", "")}
         self._log.info("status %s%s", text, "".join(f" {k}:{v}" for k, v in sorted(bad.items())))
         return status

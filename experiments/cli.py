@@ -5,10 +5,18 @@ A command module exposes ``register(subparsers)``; each subcommand sets ``func(a
 
 from __future__ import annotations
 
-import argparse
-import importlib
 import os
-import sys
+
+# One BLAS thread per process, set before numpy loads its BLAS: the nodes' products are small
+# (the TCN's 25 x 2 window, the MPC's matrices) and OpenBLAS's worker threads spin while waiting,
+# which on a loaded machine made one TCN inference 14 ms instead of 0.5 ms inside `copa uav`.
+# Nodes and trials run in parallel as processes instead. (An explicit setting wins.)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import sys  # noqa: E402
 
 COMMAND_MODULES = (
     "experiments.commands",
@@ -20,7 +28,7 @@ COMMAND_MODULES = (
     "uav_agent.perception.cli",
 )
 # modules whose ``extend(subparsers)`` adds subcommands to parsers registered above
-EXTENSION_MODULES = ("experiments.predictor_cli",)
+EXTENSION_MODULES = ("experiments.predictor_cli", "experiments.commands")
 
 
 def build_parser() -> argparse.ArgumentParser:

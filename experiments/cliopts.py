@@ -160,6 +160,13 @@ def add_ugv_motion_option(p: argparse.ArgumentParser, default: str | None = None
                         "simulated encoders" + (f" (default: {default})" if default else " (default: configs/sim.yaml's)"))
 
 
+def add_perception_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--perception", choices=("truth", "tags"), default="truth",
+                   help="where the controller's relative state comes from: truth (the measurement model: truth + "
+                        "noise and latency, the paper's comparison setting) or tags (rendered camera frames, the "
+                        "AprilTag-bundle detector and the relative-state estimator, as on the robot) (default: truth)")
+
+
 def add_sim_options(p: argparse.ArgumentParser, predictor: bool = True, ugv_motion_default: str | None = None) -> None:
     p.add_argument("--vehicle", type=config_file, default="vehicle.yaml", metavar="FILE",
                    help="vehicle config YAML (default: configs/vehicle.yaml)")

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from common.cliargs import bounded, output_dir
 from experiments.cliopts import (ALL_METHODS, add_duration_option, add_executor_options, add_out_options,
-                                 add_sim_options, add_ugv_motion_option, add_weights_option, config_file, method_name,
+                                 add_perception_option, add_sim_options, add_ugv_motion_option, add_weights_option, config_file, method_name,
                                  methods_list, seed_value, trial_count)
 
 __all__ = ["register", "add_ugv_motion_option", "ALL_METHODS"]
@@ -32,16 +32,9 @@ def _bench_sections(text: str) -> list[str]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    demo = sub.add_parser("demo", help="a 60 s closed-loop COPA simulation: prints a summary, writes plots")
-    demo.add_argument("--scenario", type=config_file, default="scenarios/circle_demo.yaml", metavar="FILE",
-                      help="scenario YAML (default: configs/scenarios/circle_demo.yaml)")
-    demo.add_argument("--method", type=method_name, default="copa", help="controller (default: copa)")
-    demo.add_argument("--out", type=output_dir, default=Path("out/demo"), metavar="DIR",
-                      help="output folder, overwritten (default: out/demo)")
-    add_duration_option(demo, "run")
-    add_sim_options(demo)
-    add_weights_option(demo, several=False)
-    demo.set_defaults(func=_run_demo)
+    from experiments.demo import add_demo_parser
+
+    add_demo_parser(sub)
 
     exp = sub.add_parser("experiment", help="the paper's simulation experiments")
     exp_sub = exp.add_subparsers(dest="experiment", metavar="EXPERIMENT")
@@ -58,6 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_out_options(cmp_)
     add_executor_options(cmp_)
     add_sim_options(cmp_)
+    add_perception_option(cmp_)
     add_weights_option(cmp_)
     cmp_.set_defaults(func=_run_compare)
 
@@ -70,6 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_out_options(f8)
     add_executor_options(f8)
     add_sim_options(f8)
+    add_perception_option(f8)
     add_weights_option(f8)
     f8.set_defaults(func=_run_figure8)
 
@@ -95,19 +90,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     bench.set_defaults(func=_run_bench)
 
 
-def _run_demo(args) -> int:
-    from experiments.demo import run_demo
-    from experiments.interrupt import Interrupted, stop_on_signals
-
-    with stop_on_signals():
-        try:
-            return run_demo(args)
-        except Interrupted as stop:
-            print(f"copa demo: stopped by {stop.signame}")
-            args.stopped_by_signal = True
-            return stop.exit_code
-
-
 def _run_compare(args) -> int:
     from experiments.compare import run_compare
 
@@ -130,4 +112,36 @@ def _run_bench(args) -> int:
         except Interrupted as stop:
             print(f"copa bench: stopped by {stop.signame}")
             args.stopped_by_signal = True
+            return stop.exit_code
+
+
+def extend(sub: argparse._SubParsersAction) -> None:
+    """``copa sim fly``: the in-process closed loop (added to ``copa sim``, which ``sim.cli`` registers)."""
+    sim = sub.choices["sim"]
+    nested = next(a for a in sim._actions if isinstance(a, argparse._SubParsersAction))
+    fly = nested.add_parser("fly", help="one in-process closed-loop simulation (as fast as it runs): summary + plots",
+                            description="The UAV pipeline, the plants and the sensors in one process, simulated "
+                                        "time as fast as it computes (copa demo flies the same pipeline as three "
+                                        "real processes).")
+    fly.add_argument("--scenario", type=config_file, default="scenarios/circle_demo.yaml", metavar="FILE",
+                     help="scenario YAML (default: configs/scenarios/circle_demo.yaml)")
+    fly.add_argument("--method", type=method_name, default="copa", help="controller (default: copa)")
+    fly.add_argument("--out", type=output_dir, default=Path("out/fly"), metavar="DIR",
+                     help="output folder, overwritten (default: out/fly)")
+    add_perception_option(fly)
+    add_duration_option(fly, "run")
+    add_sim_options(fly)
+    add_weights_option(fly, several=False)
+    fly.set_defaults(func=_run_fly)
+
+
+def _run_fly(args) -> int:
+    from experiments.fly import run_fly
+    from experiments.interrupt import Interrupted, stop_on_signals
+
+    with stop_on_signals():
+        try:
+            return run_fly(args)
+        except Interrupted as stop:
+            print(f"copa sim fly: stopped by {stop.signame}")
             return stop.exit_code

@@ -27,7 +27,7 @@ def build_jobs(args) -> list[TrialJob]:
         sc = random_trial_scenario(base, j, args.seed).model_dump()
         for m in args.methods:
             jobs.append(TrialJob(m, sc, j, args.vehicle, args.sim_config, predictor=args.predictor,
-                                 ugv_motion=args.ugv_motion, mpc=weights.get(m)))
+                                 ugv_motion=args.ugv_motion, mpc=weights.get(m), perception=args.perception))
     return jobs
 
 
@@ -39,7 +39,7 @@ def options(args) -> dict:
     """What decides compare's results (run.json; --resume names the ones that changed)."""
     return {"trials": args.trials, "seed": args.seed, "methods": list(args.methods), "scenario": args.scenario,
             "duration": args.duration, "vehicle": args.vehicle, "sim_config": args.sim_config,
-            "predictor": args.predictor, "ugv_motion": args.ugv_motion,
+            "predictor": args.predictor, "ugv_motion": args.ugv_motion, "perception": args.perception,
             "weights": {w.method: str(w.path) for w in (getattr(args, "weights", None) or [])}}
 
 
@@ -57,7 +57,7 @@ def run_compare(args) -> int:
         summary = {"methods": {m: method_summary([r for r in rows if r["method"] == m]) for m in methods}}
         summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario),
                              "workers": workers_of(args), "scheduler": args.scheduler,
-                             "wall_s": wall, "predictor": args.predictor,
+                             "wall_s": wall, "predictor": args.predictor, "perception": args.perception,
                              "ugv_motion": args.ugv_motion or "configs/sim.yaml",
                              "weights": options(args)["weights"] or "configs/mpc",
                              "trial_wall_s_sum": float(sum(r.get("wall_s") or 0.0 for r in rows))}

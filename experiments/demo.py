@@ -1,62 +1,163 @@
-"""``copa demo``: one closed-loop COPA simulation (60 s by default); prints a summary and writes plots."""
+"""``copa demo``: the main job. The simulator, the UGV agent and the UAV agent as three separate
+processes on loopback (``experiments.loopback.LoopbackFlight``: Zenoh over TLS with access control
+from a fresh PKI, MAVLink over UDP), flying the scenario (default: random UGV motion, relative
+circle) for ``--duration`` seconds of following; the Rerun viewer opens where a display exists,
+else each process records its telemetry and the demo merges the files into one ``.rrd``; all three
+are stopped cleanly (the UAV agent first: it lands) and a summary is printed (``--summary FILE``
+also writes it as JSON). Exits non-zero when the flight failed.
+
+``copa sim fly`` is the in-process closed loop (as fast as it computes).
+"""
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
+import sys
+import time
 from pathlib import Path
 
-from rich.console import Console
-from rich.table import Table
+from common.cliargs import bounded, output_dir, output_file
+from experiments.cliopts import config_file, seed_value
 
-from experiments import plots
-from experiments.summary import write_json
+DEFAULT_SCENARIO = "scenarios/random.yaml"
+DEFAULT_DURATION_S = 60.0
+START_TIMEOUT_S = 90.0  # heartbeat, arming, takeoff, first tag, prestream, OFFBOARD (plus interpreters' start)
+SCENARIO_MARGIN_S = 30.0  # the simulated UGV runs this much longer than the demo follows
+demo_duration = bounded(float, 1.0, 86400.0, name="number in [1, 86400]")
+
+
+def add_demo_parser(sub: argparse._SubParsersAction) -> None:
+    d = sub.add_parser("demo", help="the main job: simulator + UGV agent + UAV agent as three processes on loopback",
+                       description=__doc__.split("\n\n")[0])
+    d.add_argument("--duration", type=demo_duration, default=DEFAULT_DURATION_S, metavar="S",
+                   help=f"seconds of following, after take-off and OFFBOARD (s, default {DEFAULT_DURATION_S:g})")
+    d.add_argument("--scenario", type=config_file, default=DEFAULT_SCENARIO, metavar="FILE",
+                   help=f"scenario YAML: UGV motion and the relative trajectory (default: configs/{DEFAULT_SCENARIO})")
+    d.add_argument("--seed", type=seed_value, default=None, help="override the scenario's seed (default: its own)")
+    d.add_argument("--headless", action="store_true",
+                   help="no viewer even where a display exists: record to the .rrd (default: open the viewer if possible)")
+    d.add_argument("--rrd", type=output_file, default=None, metavar="FILE",
+                   help="write the merged recording of the three processes here (default: OUT/demo.rrd when no "
+                        "viewer is shown)")
+    d.add_argument("--summary", type=output_file, default=None, metavar="FILE",
+                   help="also write the summary as JSON (default: OUT/summary.json only)")
+    d.add_argument("--out", type=output_dir, default=Path("out/demo"), metavar="DIR",
+                   help="folder for the logs, the recording and summary.json (default: out/demo)")
+    d.add_argument("--uav-config", type=config_file, default="uav.yaml", metavar="FILE",
+                   help="the UAV agent's YAML (default: configs/uav.yaml)")
+    d.add_argument("--ugv-config", type=config_file, default="ugv.yaml", metavar="FILE",
+                   help="the UGV agent's YAML (default: configs/ugv.yaml)")
+    d.set_defaults(func=run_demo)
+
+
+def _display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _scenario_file(path, duration_s: float, out: Path) -> Path:
+    """The scenario with a duration long enough for the demo (its UGV stops at the scenario's end)."""
+    import yaml
+
+    from common.config import with_overrides
+    from sim.scenario import load_scenario
+
+    sc = load_scenario(path)
+    if sc.duration_s < duration_s + SCENARIO_MARGIN_S:
+        sc = with_overrides(sc, "--duration", duration_s=duration_s + SCENARIO_MARGIN_S)
+    p = out / "scenario.yaml"
+    p.write_text(yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False))
+    return p
 
 
 def run_demo(args) -> int:
-    from common.config import load_vehicle
-    from sim.closed_loop import run_trial
-    from sim.config import load_sim_config
-    from experiments.trial import controller_factory, load_base_scenario
+    from common import telemetry
+    from experiments.interrupt import Interrupted, stop_on_signals
+    from experiments.loopback import LoopbackFlight, score
 
-    console = Console()
-    vehicle = load_vehicle(args.vehicle)
-    sim_cfg = load_sim_config(args.sim_config, args.ugv_motion)
-    scenario = load_base_scenario(args.scenario, args.duration)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
+    scenario = _scenario_file(args.scenario, args.duration, out)
+    viewer = None
+    rerun_connect = rrd_dir = None
+    if not args.headless and _display():
+        try:
+            viewer, rerun_connect = telemetry.spawn_viewer()
+        except (OSError, RuntimeError) as err:
+            print(f"copa demo: no viewer ({err}); recording to a file instead", file=sys.stderr)
+    if rerun_connect is None:
+        rrd_dir = out / "rrd"
+    env = telemetry.session_env()
+    flight = LoopbackFlight(scenario, args.uav_config, args.ugv_config, log_dir=out / "logs", rrd_dir=rrd_dir,
+                            rerun_connect=rerun_connect, seed=args.seed, env=env)
+    summary: dict = {}
+    interrupted = None
+    with stop_on_signals():
+        try:
+            print(f"copa demo: starting the simulator, the UGV agent and the UAV agent (logs in {flight.log_dir})",
+                  flush=True)
+            flight.start()
+            if not flight.wait_phase("follow", START_TIMEOUT_S):
+                summary["status"] = f"failed: the UAV agent did not reach 'follow' within {START_TIMEOUT_S:g} s " \
+                                    f"(phase '{flight.phase() or 'none'}')"
+            else:
+                print(f"copa demo: following for {args.duration:g} s", flush=True)
+                t_end = time.monotonic() + args.duration
+                while time.monotonic() < t_end and all(flight.alive(n) for n in flight.procs):
+                    time.sleep(0.1)
+        except Interrupted as stop:
+            interrupted = stop
+        finally:
+            codes = flight.stop()
+    truth, estimates, statuses = flight.obs.snapshot()
+    figures = score(truth, estimates)
+    if "status" in summary:
+        figures["status"] = summary["status"]
+    summary = {**figures, "exit_codes": codes, "scenario": str(args.scenario), "seed": args.seed,
+               "logs": str(flight.log_dir)}
+    if statuses:
+        last = statuses[-1]
+        summary["uav_counters"] = {k: last.counters[k] for k in (
+            "pipeline_nonfinite_setpoints", "pipeline_envelope_violations", "overruns", "setpoint_max_gap_ms",
+            "estimator_resets", "estimator_tag_gated") if k in last.counters}
+    bad = {n: c for n, c in codes.items() if c not in (0, None)}
+    if bad and summary.get("status") == "ok":
+        summary["status"] = f"failed: exit codes {bad}"
+    if interrupted is not None:
+        summary["status"] = f"interrupted by {interrupted.signame}"
+    if rrd_dir is not None:
+        files = sorted(rrd_dir.glob("*.rrd"))
+        target = Path(args.rrd) if args.rrd else out / "demo.rrd"
+        if files:
+            try:
+                telemetry.merge_recordings(files, target)
+                summary["rrd"] = str(target)
+            except (RuntimeError, ValueError, OSError) as err:
+                summary["rrd_error"] = str(err)
+    elif viewer is not None:
+        summary["viewer"] = rerun_connect
+    _print(summary)
+    text = json.dumps(summary, indent=2, default=str)
+    (out / "summary.json").write_text(text + "\n")
+    if args.summary:
+        Path(args.summary).write_text(text + "\n")
+    if interrupted is not None:
+        return interrupted.exit_code
+    return 0 if summary.get("status") == "ok" else 1
 
-    from experiments.progress import sim_progress
 
-    from experiments.cliopts import weights_by_method
-    from uav_agent.control.config import MPCConfig
+def _print(s: dict) -> None:
+    def ms(d):
+        return f"{d['p50']:.2f} / {d['p99']:.2f} ms" if isinstance(d, dict) else "-"
 
-    weights = weights_by_method(getattr(args, "weights", None), [args.method])
-    cfg = MPCConfig.model_validate(weights[args.method]) if args.method in weights else None
-    with sim_progress(f"{args.method} on {scenario.name}", scenario.duration_s) as on_step:
-        result = run_trial(
-            scenario, controller_factory(args.method, vehicle, args.predictor, cfg=cfg), vehicle, sim_cfg, record=True,
-            progress=on_step,
-        )
-    m = result.metrics
-    table = Table(title=f"{args.method} on '{scenario.name}' ({m.duration_s:.1f} s simulated)")
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    rows = [
-        ("outcome", m.outcome.value),
-        ("exit status", m.exit_status.value),
-        ("tracking RMSE", f"{m.rmse_m:.3f} m"),
-        ("visibility rate", f"{100 * m.visibility_rate:.1f} %"),
-        ("image distance mean ± std", f"{m.mean_image_distance_px:.1f} ± {m.std_image_distance_px:.1f} px"),
-        ("image distance median", f"{m.median_image_distance_px:.1f} px"),
-        ("max UAV speed / accel", f"{m.max_speed_m_s:.1f} m/s / {m.max_accel_m_s2:.1f} m/s²"),
-        ("controller step p50 / p99", f"{result.timing['controller_ms_p50']:.2f} / {result.timing['controller_ms_p99']:.2f} ms"),
-        ("real-time factor", f"{m.duration_s / result.timing['wall_s']:.1f}x"),
-        ("controller status", ", ".join(f"{k}: {v}" for k, v in sorted(result.status_counts.items()))),
-    ]
-    for k, v in rows:
-        table.add_row(k, v)
-    console.print(table)
-    cam = vehicle.camera
-    png = plots.trial_overview(result.series, cam.u_max_px, cam.v_max_px, out / "demo.png", title=f"{args.method}: {scenario.name}")
-    write_json(out / "summary.json", {**m.as_dict(), "timing": result.timing, "status_counts": result.status_counts})
-    console.print(f"wrote {png} and {out / 'summary.json'}")
-    return 0 if m.outcome.value == "success" else 1
+    rows = [("status", s.get("status")), ("followed", f"{s.get('duration_s', 0):.1f} s"),
+            ("tracking RMSE", f"{s.get('rmse_m', float('nan')):.3f} m"),
+            ("visibility", f"{100 * s.get('visibility_rate', float('nan')):.2f} %"),
+            ("median image distance", f"{s.get('median_image_distance_px', float('nan')):.1f} px"),
+            ("longest setpoint gap", f"{s.get('setpoint_max_gap_ms', float('nan')):.0f} ms"),
+            ("MPC step p50 / p99", ms(s.get("mpc_step_ms"))), ("control cycle p50 / p99", ms(s.get("loop_ms"))),
+            ("tag detection p50 / p99", ms(s.get("tag_detect_ms"))), ("exit codes", s.get("exit_codes")),
+            ("recording", s.get("rrd") or s.get("viewer") or s.get("rrd_error", "-"))]
+    width = max(len(k) for k, _ in rows)
+    print("\n".join(f"{k:<{width}}  {v}" for k, v in rows), flush=True)

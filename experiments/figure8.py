@@ -29,7 +29,8 @@ def build_jobs(args) -> list[TrialJob]:
             sc = figure8_variant(base, shape, scale).model_dump()
             for m in args.methods:
                 jobs.append(TrialJob(m, sc, i, args.vehicle, args.sim_config, keep_uv=False, tag=f"{shape}/{scale}",
-                                     predictor=args.predictor, ugv_motion=args.ugv_motion, mpc=weights.get(m)))
+                                     predictor=args.predictor, ugv_motion=args.ugv_motion, mpc=weights.get(m),
+                                     perception=args.perception))
             i += 1
     return jobs
 
@@ -41,7 +42,7 @@ def job_key(job: TrialJob) -> str:
 def options(args) -> dict:
     return {"methods": list(args.methods), "scenario": args.scenario, "duration": args.duration,
             "vehicle": args.vehicle, "sim_config": args.sim_config, "predictor": args.predictor,
-            "ugv_motion": args.ugv_motion, "weights": {w.method: str(w.path) for w in (getattr(args, "weights", None) or [])}}
+            "ugv_motion": args.ugv_motion, "perception": args.perception, "weights": {w.method: str(w.path) for w in (getattr(args, "weights", None) or [])}}
 
 
 def cell(row: dict) -> dict:

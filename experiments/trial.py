@@ -22,6 +22,7 @@ class TrialJob:
     predictor: str = "zoh"  # target-motion predictor: 'zoh' | 'tcn'
     ugv_motion: str | None = None  # 'truth' | 'odometry' overrides the sim config's ugv_motion.source
     mpc: dict | None = None  # an MPCConfig dump (--weights, a tuning trial); None: configs/mpc/<method>.yaml
+    perception: str = "truth"  # 'truth' (measurement model) | 'tags' (rendered frames, detector, estimator)
 
 
 def check_configs(vehicle_path: str, sim_path: str, ugv_motion: str | None = None) -> None:
@@ -75,7 +76,8 @@ def simulate(job, record: bool, model_path: str | None = None):
     mpc = getattr(job, "mpc", None)
     cfg = None if mpc is None else MPCConfig.model_validate(mpc)
     factory = controller_factory(job.method, vehicle, job.predictor, model_path=model_path, cfg=cfg)
-    return vehicle, scenario, run_trial(scenario, factory, vehicle, sim_cfg, record=record)
+    return vehicle, scenario, run_trial(scenario, factory, vehicle, sim_cfg, record=record,
+                                        perception=getattr(job, "perception", "truth"))
 
 
 def run_job(job: TrialJob) -> dict:

@@ -12,7 +12,7 @@ import argparse
 import sys
 from typing import Callable
 
-from common import cliargs
+from common import cliargs, telemetry
 from common.node import LOG_LEVELS, ExitStatus, NodeError, configure_logging, run_node
 from common.transport import add_cli_arguments, config_from_cli
 
@@ -134,6 +134,13 @@ def add_vehicle(nested) -> None:
     p.add_argument("--ugv-start", choices=("immediately", "offboard"),
                    help="start the UGV at once (default) or when the vehicle first enters OFFBOARD")
     p.add_argument("--no-ugv", action="store_true", help="run without the UGV and without Zenoh (default: with)")
+    p.add_argument("--uav-id", type=cliargs.key_chunk, default="uav1",
+                   help="id of the simulated UAV: its camera and truth topics (default uav1)")
+    p.add_argument("--no-camera", action="store_true",
+                   help="do not render or publish camera frames (default: 30 Hz on copa/<fleet>/uav/<id>/camera)")
+    p.add_argument("--perception-config", type=cliargs.config_file, default="perception.yaml",
+                   help="the camera's calibration and the bundle, as the agent reads them "
+                        "(default: configs/perception.yaml)")
     p.add_argument("--robot-id", type=cliargs.key_chunk, default="ugv1", help="id of the simulated UGV (default ugv1)")
     p.add_argument("--seed", type=cliargs.bounded(int, 0, 2**63 - 1, name="integer in [0, 2**63-1]"),
                    help="override the scenario's seed (integer >= 0; default: the scenario's)")
@@ -141,6 +148,7 @@ def add_vehicle(nested) -> None:
                    help="stop after S wall-clock seconds (default: when the scenario ends)")
     p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="log level (default: INFO)")
     add_cli_arguments(p)
+    telemetry.add_cli_arguments(p)
     p.set_defaults(func=run_vehicle)
 
 
@@ -153,6 +161,7 @@ def run_vehicle(args: argparse.Namespace) -> int:
         from sim.config import load_sim_config
         from sim.scenario import load_scenario
         from sim.vehicle.config import load_vehicle_sim_config
+        from sim.vehicle.node import VehicleOutputs
         from uav_agent.mavlink.errors import LinkError
 
         scenario = load_scenario(args.scenario)
@@ -177,9 +186,13 @@ def run_vehicle(args: argparse.Namespace) -> int:
         if not args.no_ugv:
             tcfg = config_from_cli(args, TransportConfig(listen=[SIM_UGV_LISTEN]))
             transport = open_transport(tcfg, identity=SIM_IDENTITY)
+        outputs = VehicleOutputs(uav_id=args.uav_id, camera=not args.no_camera,
+                                 perception_config=str(args.perception_config),
+                                 telemetry=telemetry.config_from_cli(args))
         main = _import_vehicle_main()
         try:
-            return main(scenario, vehicle, sim_cfg, cfg, transport, args.robot_id, duration_s=args.duration, stop=stop)
+            return main(scenario, vehicle, sim_cfg, cfg, transport, args.robot_id, duration_s=args.duration, stop=stop,
+                        outputs=outputs)
         except LinkError as err:  # the UDP endpoint or the signing key
             raise NodeError(str(err), ExitStatus.TRANSPORT_ERROR) from None
         finally:

@@ -76,17 +76,30 @@ class SimUGVNode:
         self.reads = 0
         self.reanchored = 0
         self.loop: RateLoop | None = None
+        self.release_t_s: float | None = 0.0  # simulated time the scenario's commands start at; None: held
+
+    def hold(self) -> None:
+        """Keep the UGV at rest (its encoders still publish) until ``release``."""
+        self.release_t_s = None
+
+    def release(self) -> None:
+        """Start the scenario's command schedule now (its t = 0 is this simulated time)."""
+        if self.release_t_s is None:
+            self.release_t_s = self.t_sim_s
 
     @property
     def t_sim_s(self) -> float:
         return self.plant.state.t_s
 
     def step(self) -> bool:
-        """One encoder period: plant substeps, one reading, publish. False once the scenario ends."""
-        if self.t_sim_s >= self.scenario.duration_s - 1e-9:
+        """One encoder period: plant substeps, one reading, publish. False once the scenario ends
+        (its duration after the release)."""
+        t0 = self.release_t_s
+        if t0 is not None and self.t_sim_s - t0 >= self.scenario.duration_s - 1e-9:
             return False
         for _ in range(self.substeps):
-            self.plant.set_command(*ugv_command_at(self.schedule, self.plant.state.t_s))
+            t = self.plant.state.t_s
+            self.plant.set_command(*(ugv_command_at(self.schedule, t - t0) if t0 is not None else (0.0, 0.0)))
             self.plant.step(self.physics_dt_s)
         s = self.plant.state
         r = self.encoders.read(s, self.read_period_s)

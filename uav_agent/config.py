@@ -1,4 +1,4 @@
-"""The UAV agent's configuration (``configs/uav.yaml``; the loopback demo's ``configs/uav_sim.yaml``).
+"""The UAV agent's configuration (``configs/uav.yaml``; the loopback demo's ``configs/uav.yaml``).
 
 Every section is validated at start-up (unknown fields, out-of-range and non-finite numbers,
 missing files: one line naming the field). Paths are relative to the config file's folder, then

@@ -20,6 +20,7 @@ time ``time.time()`` for every stamp (UGV messages, camera capture, MAVLink rece
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import threading
@@ -39,12 +40,14 @@ from common.topics import topic
 from common.transport import Transport, open_transport
 from uav_agent.config import UAVAgentConfig, ZenohCameraConfig
 from uav_agent.flight import FlightSequencer, Phase
+from uav_agent.mavlink.errors import LinkError
 from uav_agent.pipeline import UAVPipeline
 from uav_agent.supervisor import Mode, Supervisor, SupervisorInputs
 
 log = logging.getLogger(__name__)
 
 ROLE = "uav"
+LOOP_WINDOW = 1000  # control cycles kept for the loop-time percentiles in the status notes
 MAV_STATE_OF_MODE = {Mode.NOMINAL: "ACTIVE", Mode.DEGRADED: "CRITICAL", Mode.FAILSAFE: "EMERGENCY"}
 
 
@@ -137,8 +140,9 @@ class UAVAgent:
         self._no_state_since: float | None = None
         self._search_dir = 1.0
         self.counts = {"setpoints": 0, "setpoints_refused": 0, "ugv_invalid": 0, "commands": 0, "frames_in": 0,
-                       "mode_changes": 0, "overruns": 0}
-        self._following = False
+                       "mode_changes": 0, "overruns": 0, "link_errors": 0}
+        self.loop_ms: collections.deque[float] = collections.deque(maxlen=LOOP_WINDOW)
+        self.last_loop_ms = 0.0
 
     # ------------------------------------------------------------------ inputs (other threads)
 
@@ -201,7 +205,13 @@ class UAVAgent:
     # ------------------------------------------------------------------ control loop
 
     def step(self) -> None:
-        """One control cycle (see the module docstring)."""
+        """One control cycle (see the module docstring); its duration is kept (``loop_ms``)."""
+        t0 = time.perf_counter()
+        self._step()
+        self.last_loop_ms = 1e3 * (time.perf_counter() - t0)
+        self.loop_ms.append(self.last_loop_ms)
+
+    def _step(self) -> None:
         now = self.clock()
         p = self.pipeline
         att = self.link.attitude()
@@ -223,12 +233,16 @@ class UAVAgent:
         failing = status.startswith("fallback_hover") or status == "no_state"
         self._mpc_fail_since = (self._mpc_fail_since or now) if (failing and obs is not None) else None
         self._supervise(now, obs, status)
-        if streaming:
-            ok = self.link.send_rates_thrust(cmd.thrust_mps2, cmd.omega_B)
-            self.counts["setpoints" if ok else "setpoints_refused"] += 1
-        if self.link.gimbal is not None and (streaming or obs is None):
-            rate = cmd.gimbal_rate if obs is not None else self._search_rate()
-            self.link.gimbal.set_rate(rate)
+        if self.link.health().alive:  # nothing to command before the autopilot is heard
+            try:
+                if streaming:
+                    ok = self.link.send_rates_thrust(cmd.thrust_mps2, cmd.omega_B)
+                    self.counts["setpoints" if ok else "setpoints_refused"] += 1
+                if self.link.gimbal is not None:
+                    self.link.gimbal.set_rate(cmd.gimbal_rate if obs is not None else self._search_rate())
+            except LinkError as err:  # a send that failed is counted; the loop carries on
+                self.counts["link_errors"] += 1
+                log.debug("link: %s", err)
         self._publish(now, obs, cmd)
         self.status.maybe_publish(now)
 
@@ -277,6 +291,8 @@ class UAVAgent:
     def _publish(self, now: float, obs, cmd) -> None:
         r, pub = self._rates, self.cfg.publish
         ctrl = self.pipeline.controller
+        sol = getattr(ctrl, "last_solution", None)
+        det = self.pipeline.last_detection
         if now >= r.estimate:
             r.estimate = max(r.estimate + 1.0 / pub.estimate_hz, now)
             p_ref, v_ref = self.reference.sample(now)
@@ -289,13 +305,14 @@ class UAVAgent:
                 time_since_seen_s=(None if obs is None or not math.isfinite(obs.time_since_seen_s)
                                    else float(obs.time_since_seen_s)),
                 mode=self.mode.value, phase=self.sequencer.phase.value,
-                estimator=est.status.value if est is not None else ""))
+                estimator=est.status.value if est is not None else "", loop_ms=float(self.last_loop_ms),
+                mpc_ms=float(sol.timing_ms.get("total", 0.0)) if sol is not None else 0.0,
+                detect_ms=float(det.detect_ms) if det is not None else 0.0))
             if self.tele is not None and obs is not None:
                 self.tele.estimate(now, obs.x_rel)
                 if est is not None:
                     self.tele.estimator_std(now, est.position_sigma_m, est.attitude_sigma_rad)
                 self.tele.link_ages(now, self._ages(now))
-        sol = getattr(ctrl, "last_solution", None)
         if sol is not None and now >= r.plan:
             r.plan = max(r.plan + 1.0 / pub.plan_hz, now)
             self.pub_plan.put(MPCPlan(stamp_s=now, dt_s=ctrl.cfg.dt_s,
@@ -351,7 +368,9 @@ class UAVAgent:
         return c
 
     def notes(self) -> dict[str, str]:
-        return {"mode": self.mode.value, "phase": self.sequencer.phase.value,
+        loop = np.asarray(self.loop_ms) if self.loop_ms else np.zeros(1)
+        return {"loop_ms": f"p50 {np.percentile(loop, 50):.2f} p99 {np.percentile(loop, 99):.2f}",
+                "mode": self.mode.value, "phase": self.sequencer.phase.value,
                 "reason": self.supervisor.current.text[:200], "error": (self.sequencer.error or "")[:200]}
 
     # ------------------------------------------------------------------ run
@@ -433,8 +452,6 @@ def main(cfg: UAVAgentConfig, duration_s: float | None = None, stop: threading.E
     """Run the UAV agent until ``stop`` is set, ``duration_s`` (s) passes, or the flight ends.
     Returns OK (or FAILSAFE when the flight was aborted); raises ConfigError, TransportError,
     NodeError (the link) for ``common.node.run_node`` to report in one line."""
-    from uav_agent.mavlink.errors import LinkError
-
     stop = stop or threading.Event()
     try:
         transport = open_transport(cfg.transport, identity=(ROLE, cfg.robot_id))

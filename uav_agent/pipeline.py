@@ -84,6 +84,7 @@ class PipelineCounters:
     detections: int = 0
     frames_without_pose: int = 0
     ugv_messages: int = 0
+    ugv_repeated: int = 0
     ugv_rejected: int = 0
     nonfinite_setpoints: int = 0
     envelope_violations: int = 0
@@ -191,10 +192,14 @@ class UAVPipeline:
 
     def on_ugv_motion(self, msg: UGVMotion) -> bool:
         """One UGV-motion message (stamped by the UGV); out-of-order or non-finite ones are
-        rejected and counted. Returns whether it was accepted."""
+        rejected and counted, a repeat of the latest (same stamp) is skipped and counted. Returns
+        whether it was accepted."""
         vals = (msg.stamp_s, msg.v_x, msg.a_x, msg.omega_z)
         with self._lock:
-            if not all(np.isfinite(vals)) or (self._ugv and msg.stamp_s <= self._ugv[-1].stamp_s):
+            if self._ugv and msg.stamp_s == self._ugv[-1].stamp_s and all(np.isfinite(vals)):
+                self.counters.ugv_repeated += 1  # the sender re-published its latest estimate
+                return False
+            if not all(np.isfinite(vals)) or (self._ugv and msg.stamp_s < self._ugv[-1].stamp_s):
                 self.counters.ugv_rejected += 1
                 return False
             self._ugv.append(msg)

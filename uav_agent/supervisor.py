@@ -55,7 +55,7 @@ def assess(x: SupervisorInputs, cfg: FailsafeConfig) -> Assessment:
     """The mode for these inputs (see the module docstring); reasons name each failing input."""
     failsafe, degraded = [], []
     if not x.fc_link_alive:
-        failsafe.append("flight-controller link lost")
+        (failsafe if x.flying else degraded).append("flight-controller link lost")
     if x.flying and math.isfinite(x.time_since_seen_s) and x.time_since_seen_s > cfg.target_lost_failsafe_s:
         failsafe.append(f"target unseen {x.time_since_seen_s:.1f} s")
     elif x.time_since_seen_s > cfg.target_lost_s:
@@ -78,18 +78,21 @@ def assess(x: SupervisorInputs, cfg: FailsafeConfig) -> Assessment:
 class Supervisor:
     """The current mode; ``update`` returns the new Assessment when the mode or its reasons'
     kinds changed (else None). A failsafe latches until ``reset``: a UAV that started landing
-    keeps landing."""
+    keeps landing. Before the flight (``flying`` False) nothing latches: a link not heard yet or a
+    target not seen yet is a degraded state the flight sequence waits out."""
 
     def __init__(self, cfg: FailsafeConfig):
         self.cfg = cfg
         self.current = Assessment(Mode.NOMINAL, ())
         self.changes = 0
         self._kinds: tuple[str, ...] = ()
+        self._latched = False
 
     def update(self, inputs: SupervisorInputs) -> Assessment | None:
         a = assess(inputs, self.cfg)
-        if self.current.mode is Mode.FAILSAFE and a.mode is not Mode.FAILSAFE:
+        if self._latched and a.mode is not Mode.FAILSAFE:
             a = Assessment(Mode.FAILSAFE, self.current.reasons)
+        self._latched = self._latched or (a.mode is Mode.FAILSAFE and inputs.flying)
         kinds = tuple(r.split(" ")[0] for r in a.reasons)
         changed = a.mode is not self.current.mode or kinds != self._kinds
         self.current, self._kinds = a, kinds
@@ -99,4 +102,4 @@ class Supervisor:
         return None
 
     def reset(self) -> None:
-        self.current, self._kinds = Assessment(Mode.NOMINAL, ()), ()
+        self.current, self._kinds, self._latched = Assessment(Mode.NOMINAL, ()), (), False

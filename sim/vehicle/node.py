@@ -79,14 +79,19 @@ class SimVehicleNode:
 
     # ---------------------------------------------------------------- loop
     def start(self) -> None:
-        """Anchor simulated time 0 to now."""
+        """Anchor simulated time 0 to now; the UGV's encoders publish from now on, its scenario
+        commands start now (``ugv_start: immediately``) or when the vehicle first enters OFFBOARD
+        (``offboard``: the UGV waits at rest until then)."""
         self._t0 = self._clock()
         self.vehicle.t0_wall_s = self._wall()
-        if self.ugv is not None and self.cfg.ugv_start == "immediately":
-            self._start_ugv()
+        if self.ugv is not None:
+            if self.cfg.ugv_start == "offboard":
+                self.ugv.hold()
+            self.ugv.start_real_time()
+            self.ugv_started = self.cfg.ugv_start == "immediately"
 
     def _start_ugv(self) -> None:
-        self.ugv.start_real_time()
+        self.ugv.release()
         self.ugv_started = True
         log.info("sim vehicle: UGV started (scenario %s)", self.scenario.name)
 
@@ -124,7 +129,7 @@ class SimVehicleNode:
         if self.ugv is not None:
             if not self.ugv_started and self.cfg.ugv_start == "offboard" and v.entered_offboard:
                 self._start_ugv()
-            if self.ugv_started and not self.ugv.tick():
+            if not self.ugv.tick():
                 return False
         elif v.t_s >= self.scenario.duration_s - 1e-9:
             return False

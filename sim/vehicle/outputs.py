@@ -30,6 +30,9 @@ from sim.sensors import relative_truth
 from uav_agent.perception.frames import frame_to_message
 from uav_agent.perception.types import CameraFrame
 
+MAX_REPORTED_PX = 1.0e5  # |u_I|, |v_I| beyond this (the target almost beside the camera) are sent as None
+
+
 class CameraPublisher:
     """Render and publish camera frames (see the module docstring). ``perception``: the agent's
     perception setup (``uav_agent.perception.setup``: the calibration and bundle its detector
@@ -86,7 +89,8 @@ class TruthPublisher:
                             self.params, self.camera)
         x = tr.x
         u, v = float(x[IX_UI]), float(x[IX_VI])
-        finite = math.isfinite(u) and math.isfinite(v)
+        # N's origin almost in the camera's plane projects arbitrarily far: report none then
+        finite = math.isfinite(u) and math.isfinite(v) and max(abs(u), abs(v)) < MAX_REPORTED_PX
         if self.pub is not None:
             self.pub.put(SimUAVTruth(
                 stamp_s=world.stamp_s, t_sim_s=world.t_sim_s, p_B_in_W=tuple(map(float, world.p_B_in_W)),

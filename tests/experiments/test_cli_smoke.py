@@ -68,8 +68,8 @@ def test_figure8_writes_the_table(tmp_path):
     assert "Tracking RMSE" in (out / "report.md").read_text()
 
 
-def test_demo_prints_summary_and_writes_plot(tmp_path):
-    r = copa("demo", "--duration", "3", "--out", str(tmp_path))
+def test_sim_fly_prints_summary_and_writes_plot(tmp_path):
+    r = copa("sim", "fly", "--duration", "3", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr + r.stdout
     assert "tracking RMSE" in r.stdout
     assert (tmp_path / "demo.png").stat().st_size > 10_000

@@ -116,7 +116,7 @@ def test_a_simulator_command_on_a_robot_install_names_the_missing_extra():
     r = run_blocked("""
         import sys
         from experiments.cli import main
-        sys.exit(main(["demo", "--duration", "1"]))
+        sys.exit(main(["sim", "fly", "--duration", "1"]))
     """, blocked=EXTRAS)
     assert r.returncode == 2, r.stderr[-3000:]
     assert "needs the [sim] extra" in r.stderr and "Traceback" not in r.stderr

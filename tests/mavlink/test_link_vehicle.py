@@ -218,12 +218,21 @@ def test_ugv_waits_for_offboard_when_asked(mh):
             link.wait_heartbeat(5.0)
             link.set_hover_thrust(0.4)
             time.sleep(0.3)
-            assert sub.drain() == [] and not node.ugv_started
+            # the encoders publish from the start, but the UGV waits at rest (tick jitter only)
+            before = sub.drain()
+            assert len(before) > 5 and not node.ugv_started and node.ugv.release_t_s is None
+            assert max(abs(m.left_ticks - before[0].left_ticks) for m in before) <= 2
             for _ in range(20):
                 link.send_rates_thrust(9.81, np.zeros(3))
                 time.sleep(0.01)
             assert link.set_mode("OFFBOARD").accepted
-            for _ in range(40):
+            for _ in range(300):  # bounded: the vehicle's loop reacts within a few periods
                 link.send_rates_thrust(9.81, np.zeros(3))
                 time.sleep(0.01)
-            assert node.ugv_started and len(sub.drain()) > 5
+                if node.ugv_started:
+                    break
+            time.sleep(0.2)
+            after = sub.drain()
+            assert node.ugv_started and len(after) > 5
+            # released: the scenario's command schedule starts now (t = 0 at the release)
+            assert node.ugv.release_t_s == pytest.approx(node.ugv.t_sim_s, abs=1.0)
