@@ -130,6 +130,19 @@ class GimbalConfig(StrictModel):
         return self
 
     @property
+    def angle_min_rad(self) -> float:
+        return math.radians(self.angle_min_deg)
+
+    @property
+    def angle_max_rad(self) -> float:
+        return math.radians(self.angle_max_deg)
+
+    @property
+    def rate_max_rad_s(self) -> float:
+        return math.radians(self.rate_max_deg_s)
+
+    # the unit-less names, still read by uav_agent/ and sim/gimbal.py, sim/vehicle/
+    @property
     def angle_min(self) -> float:
         return math.radians(self.angle_min_deg)
 

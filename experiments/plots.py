@@ -98,7 +98,7 @@ def outcome_bars(summary: dict, methods: list[str], path: Path) -> Path:
 def trial_overview(series: dict, u_max_px: float, v_max_px: float, path: Path, title: str = "") -> Path:
     """One trial: relative trajectory in N vs reference, image coordinates, gimbal angle, error."""
     t = series["t"]
-    p, pr = series["p_rel"], series["p_ref"]
+    p, pr = series["p_B_in_N"], series["p_ref"]
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
     ax[0, 0].plot(pr[:, 0], pr[:, 1], "k--", lw=1, label="reference")
     ax[0, 0].plot(p[:, 0], p[:, 1], color=COLORS["copa"], lw=1, label="UAV in N")
@@ -115,7 +115,7 @@ def trial_overview(series: dict, u_max_px: float, v_max_px: float, path: Path, t
     ax[0, 1].set_ylim(1.1 * v_max_px, -1.1 * v_max_px)
     ax[0, 1].set_aspect("equal")
     ax[0, 1].set_title("target on the image plane (colour: time)")
-    ax[1, 0].plot(t, np.degrees(series["theta"]), label="gimbal angle")
+    ax[1, 0].plot(t, np.degrees(series["gimbal_angle"]), label="gimbal angle")
     ax[1, 0].set_ylabel("deg")
     ax[1, 0].set_xlabel("t (s)")
     ax[1, 0].legend(fontsize=8)

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SERIES_FOR_PLOTS = ("t", "p_rel", "p_ref", "u_I", "v_I", "visible", "theta", "cmd_omega", "omega_B", "ugv_v_x", "ugv_a_x", "ugv_omega_z")
+SERIES_FOR_PLOTS = ("t", "p_B_in_N", "p_ref", "u_I", "v_I", "visible", "gimbal_angle", "cmd_omega", "omega_B", "ugv_v_x", "ugv_a_x", "ugv_omega_z")
 
 
 @dataclass(frozen=True)

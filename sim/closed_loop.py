@@ -53,13 +53,13 @@ class TrialResult:
     """What a trial produced.
 
     series (K samples, one per controller period, the last one the state the trial ended in).
-    Always: ``t`` (K,) s; ``p_rel``, ``v_rel`` (K, 3) truth of B in N; ``q_rel`` (K, 4) wxyz;
+    Always: ``t`` (K,) s; ``p_B_in_N``, ``v_B_in_N`` (K, 3) truth of B in N; ``q_N_B`` (K, 4) wxyz;
     ``p_ref``, ``v_ref`` (K, 3); ``u_I``, ``v_I`` (K,) truth projection (px); ``visible`` (K,);
-    ``theta`` (K,) gimbal angle; ``speed``, ``accel``, ``horizontal_distance`` (K,).
+    ``gimbal_angle`` (K,) rad; ``speed``, ``accel``, ``horizontal_distance`` (K,).
     With record=True also: ``x_meas`` (K, 13) what the controller saw; ``meas_visible`` (K,);
     ``cmd_thrust`` (K,) m/s^2, ``cmd_omega`` (K, 3) rad/s, ``cmd_gimbal_rate`` (K,) rad/s (the
     command issued at that sample, NaN on the last); ``omega_B`` (K, 3) actual body rates;
-    ``p_uav_W``, ``v_uav_W`` (K, 3); ``p_ugv_W`` (K, 3); ``ugv_yaw``, ``ugv_v_x``, ``ugv_a_x``,
+    ``p_B_in_W``, ``v_B_in_W`` (K, 3); ``p_N_in_W`` (K, 3); ``ugv_yaw``, ``ugv_v_x``, ``ugv_a_x``,
     ``ugv_omega_z`` (K,); ``encoder_ticks`` (M, 3) [stamp_s, left, right]. ``speed`` is |v| and
     ``accel`` |dv/dt| over the preceding period, UAV in W (m/s, m/s^2).
     timing: controller_ms_p50/p99/max (the pipeline's step), plant_ms_mean/p50 (plants + sensors
@@ -168,10 +168,10 @@ class TrialSensors:
                 self.odometry.update(r)
 
 
-_ALWAYS = {"p_rel": 3, "v_rel": 3, "q_rel": 4, "u_I": 0, "v_I": 0, "theta": 0, "speed": 0, "accel": 0,
+_ALWAYS = {"p_B_in_N": 3, "v_B_in_N": 3, "q_N_B": 4, "u_I": 0, "v_I": 0, "gimbal_angle": 0, "speed": 0, "accel": 0,
            "horizontal_distance": 0}
-_RECORDED = {"x_meas": NX, "cmd_thrust": 0, "cmd_omega": 3, "cmd_gimbal_rate": 0, "omega_B": 3, "p_uav_W": 3,
-             "v_uav_W": 3, "p_ugv_W": 3, "ugv_yaw": 0, "ugv_v_x": 0, "ugv_a_x": 0, "ugv_omega_z": 0}
+_RECORDED = {"x_meas": NX, "cmd_thrust": 0, "cmd_omega": 3, "cmd_gimbal_rate": 0, "omega_B": 3, "p_B_in_W": 3,
+             "v_B_in_W": 3, "p_N_in_W": 3, "ugv_yaw": 0, "ugv_v_x": 0, "ugv_a_x": 0, "ugv_omega_z": 0}
 
 
 class TrialRecorder:
@@ -189,15 +189,15 @@ class TrialRecorder:
 
     def sample(self, k: int, world: SimWorld, truth: RelativeTruth) -> None:
         S, qs, us, x = self.S, world.quad.state, world.ugv.state, truth.x
-        S["p_rel"][k], S["v_rel"][k], S["q_rel"][k] = x[IX_P], x[IX_V], x[IX_Q]
-        S["u_I"][k], S["v_I"][k], S["visible"][k], S["theta"][k] = x[IX_UI], x[IX_VI], truth.visible, x[IX_THETA]
+        S["p_B_in_N"][k], S["v_B_in_N"][k], S["q_N_B"][k] = x[IX_P], x[IX_V], x[IX_Q]
+        S["u_I"][k], S["v_I"][k], S["visible"][k], S["gimbal_angle"][k] = x[IX_UI], x[IX_VI], truth.visible, x[IX_THETA]
         S["speed"][k] = float(np.linalg.norm(qs.v_B_in_W))
         S["accel"][k] = float(np.linalg.norm(qs.v_B_in_W - self._v_prev) / self.period_s) if k else 0.0
         S["horizontal_distance"][k] = truth.horizontal_distance_m
         self._v_prev = qs.v_B_in_W
         if self.record:
-            S["omega_B"][k], S["p_uav_W"][k], S["v_uav_W"][k] = qs.omega_B, qs.p_B_in_W, qs.v_B_in_W
-            S["p_ugv_W"][k], S["ugv_yaw"][k] = us.p_N_in_W, us.yaw_rad
+            S["omega_B"][k], S["p_B_in_W"][k], S["v_B_in_W"][k] = qs.omega_B, qs.p_B_in_W, qs.v_B_in_W
+            S["p_N_in_W"][k], S["ugv_yaw"][k] = us.p_N_in_W, us.yaw_rad
             S["ugv_v_x"][k], S["ugv_a_x"][k], S["ugv_omega_z"][k] = us.v_x, us.a_x, us.omega_z
 
     def command(self, k: int, obs: Observation | None, cmd: Command) -> None:
@@ -292,7 +292,7 @@ def run_trial(
     n = k if exit_status is TrialExit.NONFINITE else k + 1
     S = rec.S
     metrics = compute_metrics(
-        t_arr[:n], S["p_rel"][:n], p_ref_all[:n], S["u_I"][:n], S["v_I"][:n], S["visible"][:n], exit_status,
+        t_arr[:n], S["p_B_in_N"][:n], p_ref_all[:n], S["u_I"][:n], S["v_I"][:n], S["visible"][:n], exit_status,
         speed_m_s=S["speed"][:n], accel_m_s2=S["accel"][:n], horizontal_distance_m=S["horizontal_distance"][:n],
     )
     series = rec.series(n)

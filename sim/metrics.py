@@ -62,14 +62,14 @@ class TrialMetrics:
         return d
 
 
-def tracking_rmse(p_rel: np.ndarray, p_ref: np.ndarray) -> float:
-    """sqrt(mean_k ||p_rel_k - p_ref_k||^2) in m; p_rel, p_ref (K, 3)."""
-    p_rel, p_ref = np.asarray(p_rel, dtype=float), np.asarray(p_ref, dtype=float)
-    if p_rel.shape != p_ref.shape or p_rel.ndim != 2 or p_rel.shape[1] != 3:
-        raise ValueError(f"p_rel and p_ref must both be (K, 3), got {p_rel.shape} and {p_ref.shape}")
-    if p_rel.shape[0] == 0:
+def tracking_rmse(p_B_in_N: np.ndarray, p_ref: np.ndarray) -> float:
+    """sqrt(mean_k ||p_B_in_N_k - p_ref_k||^2) in m; p_B_in_N, p_ref (K, 3)."""
+    p_B_in_N, p_ref = np.asarray(p_B_in_N, dtype=float), np.asarray(p_ref, dtype=float)
+    if p_B_in_N.shape != p_ref.shape or p_B_in_N.ndim != 2 or p_B_in_N.shape[1] != 3:
+        raise ValueError(f"p_B_in_N and p_ref must both be (K, 3), got {p_B_in_N.shape} and {p_ref.shape}")
+    if p_B_in_N.shape[0] == 0:
         return math.nan
-    return float(np.sqrt(np.mean(np.sum((p_rel - p_ref) ** 2, axis=1))))
+    return float(np.sqrt(np.mean(np.sum((p_B_in_N - p_ref) ** 2, axis=1))))
 
 
 def image_distances(u_I: np.ndarray, v_I: np.ndarray, visible: np.ndarray) -> np.ndarray:
@@ -91,7 +91,7 @@ def outcome_of(exit_status: TrialExit, visible: np.ndarray) -> Outcome:
 
 def compute_metrics(
     t_s: np.ndarray,
-    p_rel: np.ndarray,
+    p_B_in_N: np.ndarray,
     p_ref: np.ndarray,
     u_I: np.ndarray,
     v_I: np.ndarray,
@@ -121,7 +121,7 @@ def compute_metrics(
         exit_status=exit_status,
         duration_s=float(t_s[-1] - t_s[0]) if t_s.size else 0.0,
         n_samples=int(t_s.size),
-        rmse_m=tracking_rmse(p_rel, p_ref),
+        rmse_m=tracking_rmse(p_B_in_N, p_ref),
         visibility_rate=float(np.mean(vis)) if vis.size else math.nan,
         mean_image_distance_px=float(np.mean(d)) if has else math.nan,
         std_image_distance_px=float(np.std(d)) if has else math.nan,

@@ -164,20 +164,20 @@ def initial_state(scenario: Scenario, vehicle: VehicleConfig) -> InitialState:
     R_W_N = rot_z(yaw_N)
     # the UGV starts at constant speed, not turning: v_B_in_W = v_N + R_W_N v_ref
     v_N = ini.ugv_speed_m_s * np.array([math.cos(yaw_N), math.sin(yaw_N), 0.0])
-    p_rel = p_ref + pert.position_sigma_m * n[0:3]
-    v_rel = v_ref + pert.velocity_sigma_m_s * n[3:6]
+    p_B_in_N = p_ref + pert.position_sigma_m * n[0:3]
+    v_B_in_N = v_ref + pert.velocity_sigma_m_s * n[3:6]
     yaw_rel = math.radians(ini.uav_yaw_in_N_deg + pert.yaw_sigma_deg * n[6])
     p0 = np.array([ini.ugv_position_m[0], ini.ugv_position_m[1], 0.0])
     g = vehicle.gimbal
-    theta = pointing_angle(p_rel, yaw_rel, np.asarray(g.p_C_in_B_m)) + math.radians(pert.gimbal_sigma_deg) * n[7]
+    gimbal_angle = pointing_angle(p_B_in_N, yaw_rel, np.asarray(g.p_C_in_B_m)) + math.radians(pert.gimbal_sigma_deg) * n[7]
     return InitialState(
         ugv_position_m=tuple(ini.ugv_position_m),
         ugv_yaw_rad=yaw_N,
         ugv_speed_m_s=ini.ugv_speed_m_s,
-        p_B_in_W=p0 + R_W_N @ p_rel,
-        v_B_in_W=v_N + R_W_N @ v_rel,
+        p_B_in_W=p0 + R_W_N @ p_B_in_N,
+        v_B_in_W=v_N + R_W_N @ v_B_in_N,
         q_W_B=quat_from_yaw(yaw_N + yaw_rel),
-        gimbal_angle_rad=float(np.clip(theta, g.angle_min, g.angle_max)),
+        gimbal_angle_rad=float(np.clip(gimbal_angle, g.angle_min_rad, g.angle_max_rad)),
     )
 
 

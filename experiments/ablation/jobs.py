@@ -34,7 +34,7 @@ def run_ablation_job(job: AblationJob) -> dict:
 
     vehicle, scenario, result = simulate(job, record=True, model_path=job.model_path)
     s = result.series
-    err = np.linalg.norm(s["p_rel"] - s["p_ref"], axis=1)
+    err = np.linalg.norm(s["p_B_in_N"] - s["p_ref"], axis=1)
     u = vehicle.ugv
     changes = motion_changes(scenario.ugv_schedule(), u.speed_max_m_s, u.yaw_rate_max_rad_s)
     return {

@@ -35,7 +35,7 @@ def event_stats(series: dict, changes, error_window_s: float, rate_window_s: flo
     """Per change inside the trial: max tracking error (m) in [t_c, t_c + error_window_s] and peak
     |pitch|, |roll| body rates (rad/s, FLU y and x) in [t_c, t_c + rate_window_s]."""
     t = series["t"]
-    err = np.linalg.norm(series["p_rel"] - series["p_ref"], axis=1)
+    err = np.linalg.norm(series["p_B_in_N"] - series["p_ref"], axis=1)
     om = series.get("omega_B")
     rows = []
     for t_c, dv, dw in changes:

@@ -138,10 +138,10 @@ def transition_figure(path: Path, model_path=None, vehicle_path: str = "vehicle.
     ax.legend(fontsize=7)
     ax = axes[3]
     i0 = int(np.argmin(np.abs(t - t_cap)))
-    p0, yaw0 = series["p_ugv_W"][i0], series["ugv_yaw"][i0]
+    p0, yaw0 = series["p_N_in_W"][i0], series["ugv_yaw"][i0]
     R = np.array([[math.cos(yaw0), math.sin(yaw0)], [-math.sin(yaw0), math.cos(yaw0)]])
     mt = (t >= t[i0]) & (t <= t[i0] + 2.0)
-    truth_xy = (series["p_ugv_W"][mt, :2] - p0[:2]) @ R.T
+    truth_xy = (series["p_N_in_W"][mt, :2] - p0[:2]) @ R.T
     ax.plot(truth_xy[:, 0], truth_xy[:, 1], color="k", lw=1.2, label="truth")
     for name in PREDICTOR_PAIR:
         _, v0, a, w = captured[name]["call"]

@@ -75,10 +75,10 @@ def truth_at(s: dict, t: float) -> tuple[np.ndarray, np.ndarray, float]:
     dt = float(s["t"][1] - s["t"][0])
     k = min(int(t / dt), len(s["t"]) - 2)
     a = (t - s["t"][k]) / dt
-    p = (1 - a) * s["p_rel"][k] + a * s["p_rel"][k + 1]
-    R0, R1 = quat_to_rot(s["q_rel"][k]), quat_to_rot(s["q_rel"][k + 1])
+    p = (1 - a) * s["p_B_in_N"][k] + a * s["p_B_in_N"][k + 1]
+    R0, R1 = quat_to_rot(s["q_N_B"][k]), quat_to_rot(s["q_N_B"][k + 1])
     R = so3_exp(a * so3_log(R1 @ R0.T)) @ R0
-    th = (1 - a) * s["theta"][k] + a * s["theta"][k + 1]
+    th = (1 - a) * s["gimbal_angle"][k] + a * s["gimbal_angle"][k + 1]
     return p, R, float(th)
 
 
@@ -162,7 +162,7 @@ def feed(s, vehicle, params, cfg: EstimatorConfig | None = None, *, seed=0, t_en
     ugv_msgs = []
     psi = np.zeros(6)
     log = FeedLog(T[1:K + 1], np.zeros((K, 13)), np.zeros((K, est.ne)), [], np.zeros(K, bool), np.zeros(K),
-                  s["p_rel"][1:K + 1], s["q_rel"][1:K + 1], s["theta"][1:K + 1])
+                  s["p_B_in_N"][1:K + 1], s["q_N_B"][1:K + 1], s["gimbal_angle"][1:K + 1])
     for k in range(1, K + 1):
         t = T[k]
         # UGV messages at 50 Hz, delivered 20 ms late: Psi is the latest delivered (ZOH)
@@ -177,11 +177,11 @@ def feed(s, vehicle, params, cfg: EstimatorConfig | None = None, *, seed=0, t_en
         if any(abs(t - tb) < 1e-9 for tb in bad_inputs):
             u = np.full(5, np.nan)
         est.predict(t, u, psi)
-        q_W_B = quat_mul(quat_from_yaw(s["ugv_yaw"][k] + world_yaw_rad), s["q_rel"][k])
+        q_W_B = quat_mul(quat_from_yaw(s["ugv_yaw"][k] + world_yaw_rad), s["q_N_B"][k])
         q_W_B = quat_mul(q_W_B, np.concatenate([[1.0], 0.5 * ATT_SIGMA_RAD * rng.standard_normal(3)]))
         omega = s["omega_B"][k] + RATE_SIGMA_RAD_S * rng.standard_normal(3)
         est.update_attitude(t, q_W_B / np.linalg.norm(q_W_B), omega if measured_rates else None)
-        est.update_gimbal(t, s["theta"][k] + GIMBAL_SIGMA_RAD * rng.standard_normal())
+        est.update_gimbal(t, s["gimbal_angle"][k] + GIMBAL_SIGMA_RAD * rng.standard_normal())
         while fi < len(frames) and frames[fi][0] <= t + 1e-9:
             arrival, pose = frames[fi]
             fi += 1

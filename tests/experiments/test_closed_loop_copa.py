@@ -25,11 +25,11 @@ def test_copa_tracks_the_circle_and_keeps_the_target_centred(copa_result):
     assert m.median_image_distance_px < 40.0
     # the UGV starts moving at t = 3 s; the UAV follows it in the world
     s = copa_result.series
-    assert np.linalg.norm(s["p_ugv_W"][-1, :2] - s["p_ugv_W"][0, :2]) > 3.0
+    assert np.linalg.norm(s["p_N_in_W"][-1, :2] - s["p_N_in_W"][0, :2]) > 3.0
     assert np.max(s["horizontal_distance"]) < 1.6
 
 
 def test_copa_uses_the_gimbal(copa_result):
-    theta = copa_result.series["theta"]
+    theta = copa_result.series["gimbal_angle"]
     assert np.ptp(theta) > np.radians(3.0)  # the gimbal moves to keep the target centred
     assert copa_result.status_counts.get("ok", 0) > 0.9 * copa_result.metrics.n_samples

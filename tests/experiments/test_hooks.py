@@ -27,4 +27,4 @@ def test_step_hook_sees_every_step_and_the_mpc_plan():
     assert [round(t * sim_cfg.rates.controller_hz) for t, _, _ in seen] == list(range(n))
     assert all(x.shape[1] == NX for _, _, x in seen)
     assert np.array_equal(hooked.series["cmd_thrust"][:n], [c for _, c, _ in seen])
-    assert np.array_equal(hooked.series["p_rel"], plain.series["p_rel"])  # recording changes nothing
+    assert np.array_equal(hooked.series["p_B_in_N"], plain.series["p_B_in_N"])  # recording changes nothing

@@ -49,13 +49,13 @@ def test_hover_controller_stays_near_its_start(vehicle, sim_cfg):
     assert ctrl.reset_at == 0.0 and ctrl.calls == 200 and r.status_counts == {"ok": 200}
     assert len(seen) == 1 and np.allclose(seen[0].sample(0.0)[0], [[1.0, 0.0, 2.0]])
     s = r.series
-    assert s["t"].shape == (201,) and s["p_rel"].shape == (201, 3) and s["x_meas"].shape == (201, 13)
-    assert np.max(np.linalg.norm(s["p_rel"] - [1.0, 0.0, 2.0], axis=1)) < 0.02
+    assert s["t"].shape == (201,) and s["p_B_in_N"].shape == (201, 3) and s["x_meas"].shape == (201, 13)
+    assert np.max(np.linalg.norm(s["p_B_in_N"] - [1.0, 0.0, 2.0], axis=1)) < 0.02
     assert r.metrics.rmse_m < 0.02 and r.metrics.visibility_rate == 1.0
     assert r.metrics.max_speed_m_s < 0.05
     assert np.all(s["visible"]) and np.allclose(s["ugv_v_x"], 0.0)
     # the controller saw noisy truth, close to it
-    assert np.max(np.abs(s["x_meas"][:-1, :3] - s["p_rel"][:-1])) < 0.15
+    assert np.max(np.abs(s["x_meas"][:-1, :3] - s["p_B_in_N"][:-1])) < 0.15
     assert r.timing["controller_ms_p50"] >= 0 and r.timing["plant_ms_mean"] > 0
     assert s["encoder_ticks"].shape == (100, 3)
 

@@ -67,12 +67,12 @@ def simulate(vehicle, sim_cfg, params, rng, speeds, yaw_rates, inputs=None, omeg
     omega0 = yaw_rates[0] if omega0 is None else omega0
     ugv = UGVPlant(vehicle.ugv, (0.0, 0.0), 0.3, v0_m_s=2.0, omega0_rad_s=omega0)
     us = ugv.state
-    p_rel = np.array([1.0, 0.0, 2.0])
+    p_B_in_N = np.array([1.0, 0.0, 2.0])
     R = rot_z(us.yaw_rad)
-    p0 = us.p_N_in_W + R @ p_rel
-    v0 = us.v_N_in_W + R @ np.array([-us.omega_z * p_rel[1], us.omega_z * p_rel[0], 0.0])
+    p0 = us.p_N_in_W + R @ p_B_in_N
+    v0 = us.v_N_in_W + R @ np.array([-us.omega_z * p_B_in_N[1], us.omega_z * p_B_in_N[0], 0.0])
     quad = QuadrotorPlant(vehicle.quadrotor, sim_cfg.quadrotor, p0, v0, quat_from_yaw(us.yaw_rad))
-    gim = GimbalServo(vehicle.gimbal, sim_cfg.gimbal, pointing_angle(p_rel, 0.0, np.array(vehicle.gimbal.p_C_in_B_m)))
+    gim = GimbalServo(vehicle.gimbal, sim_cfg.gimbal, pointing_angle(p_B_in_N, 0.0, np.array(vehicle.gimbal.p_C_in_B_m)))
     if inputs is None:
         n = N // HOLD
         inputs = np.column_stack(

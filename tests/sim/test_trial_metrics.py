@@ -10,17 +10,17 @@ def test_known_rmse_and_image_statistics():
     K = 100
     t = np.arange(K) * 0.01
     p_ref = np.zeros((K, 3))
-    p_rel = np.zeros((K, 3))
-    p_rel[:, 0] = 0.3
-    p_rel[::2, 1] = 0.4  # half the samples 0.5 m off, half 0.3 m
-    assert tracking_rmse(p_rel, p_ref) == pytest.approx(math.sqrt(0.5 * 0.25 + 0.5 * 0.09))
+    p_B_in_N = np.zeros((K, 3))
+    p_B_in_N[:, 0] = 0.3
+    p_B_in_N[::2, 1] = 0.4  # half the samples 0.5 m off, half 0.3 m
+    assert tracking_rmse(p_B_in_N, p_ref) == pytest.approx(math.sqrt(0.5 * 0.25 + 0.5 * 0.09))
     u = np.full(K, 3.0)
     v = np.full(K, 4.0)
     v[:10] = 1000.0  # not visible: must not count
     vis = np.ones(K, dtype=bool)
     vis[:10] = False
     u[10:20], v[10:20] = 6.0, 8.0
-    m = compute_metrics(t, p_rel, p_ref, u, v, vis, TrialExit.COMPLETED, speed_m_s=np.linspace(0, 2, K))
+    m = compute_metrics(t, p_B_in_N, p_ref, u, v, vis, TrialExit.COMPLETED, speed_m_s=np.linspace(0, 2, K))
     assert m.visibility_rate == pytest.approx(0.9)
     d = np.r_[np.full(10, 10.0), np.full(80, 5.0)]
     assert m.mean_image_distance_px == pytest.approx(d.mean())
