@@ -104,7 +104,8 @@ class SimWorld:
 
     def __init__(self, scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, streams: dict):
         init = initial_state(scenario, vehicle)
-        self.ugv = UGVPlant(vehicle.ugv, init.ugv_position_m, init.ugv_yaw_rad, v0_m_s=init.ugv_speed_m_s)
+        self.ugv = UGVPlant(vehicle.ugv, init.ugv_position_m, init.ugv_yaw_rad, v0_m_s=init.ugv_speed_m_s,
+                            lateral_accel_limit_m_s2=scenario.ugv_motion.lateral_accel_limit_m_s2)
         self.encoders = WheelEncoders(vehicle.ugv, sim_cfg.encoders, streams["encoders"])
         self.quad = QuadrotorPlant(vehicle.quadrotor, sim_cfg.quadrotor, init.p_B_in_W, init.v_B_in_W, init.q_W_B)
         self.gimbal = GimbalServo(vehicle.gimbal, sim_cfg.gimbal, init.gimbal_angle_rad)

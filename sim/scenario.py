@@ -34,7 +34,17 @@ class ScriptedCommand(StrictModel):
     yaw_rate_rad_s: float
 
 
-class ScriptedMotion(StrictModel):
+class _MotionBase(StrictModel):
+    """What both kinds of UGV motion share: the plant's grip limit (``sim.ugv.UGVPlant``)."""
+
+    lateral_accel_limit_m_s2: float | None = Field(
+        3.0, gt=0.0,
+        description="grip: |v_x omega_z| <= this (m/s^2, the yaw rate is cut at speed); null: no grip limit "
+                    "(|omega_z| <= yaw_rate_max at any speed). Not in the paper; 3.0 = the UGV's accel_max_m_s2, "
+                    "as the plant had it before it was an option")
+
+
+class ScriptedMotion(_MotionBase):
     kind: Literal["scripted"]
     commands: list[ScriptedCommand] = Field(min_length=1)
 
@@ -48,7 +58,7 @@ class ScriptedMotion(StrictModel):
         return self
 
 
-class RandomMotion(StrictModel):
+class RandomMotion(_MotionBase):
     """New (speed, yaw rate) commands drawn uniformly every command_period_s from the seed."""
 
     kind: Literal["random"]

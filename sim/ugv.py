@@ -3,8 +3,10 @@
 Frames: W world (z up), N the UGV (x forward, z up, origin = the target, on the ground z = 0).
 The UGV follows speed and yaw-rate commands through first-order responses
 (``UGVConfig.speed_time_constant_s``, ``yaw_rate_time_constant_s``) within its envelope:
-|v_x| <= speed_max, |dv_x/dt| <= accel_max, |omega_z| <= yaw_rate_max and, since the total
-acceleration is bounded by grip, |v_x * omega_z| <= accel_max (enforced by limiting the yaw rate).
+|v_x| <= speed_max, |dv_x/dt| <= accel_max, |omega_z| <= yaw_rate_max and, by default, a grip
+limit on the lateral acceleration |v_x * omega_z| <= accel_max (enforced by limiting the yaw rate:
+0.3 rad/s at 10 m/s). The grip limit is not in the paper: a scenario sets it
+(``ugv_motion.lateral_accel_limit_m_s2``: a number, or null for none).
 
 Used by ``sim.closed_loop`` and by the Zenoh runtime's simulated UGV node.
 """
@@ -52,11 +54,16 @@ def wheel_speeds(cfg: UGVConfig, v_x: float, omega_z: float) -> tuple[float, flo
     return v_x - omega_z * half, v_x + omega_z * half
 
 
+GRIP_FROM_CONFIG = "config"  # UGVPlant's default grip limit: UGVConfig.accel_max_m_s2
+
+
 class UGVPlant:
     """Differential-drive UGV on flat ground.
 
     ``set_command(speed, yaw_rate)`` holds a command (clipped to the envelope);
     ``step(dt)`` advances the truth ``state`` by dt seconds and returns it.
+    ``lateral_accel_limit_m_s2``: the grip limit on |v_x omega_z| (m/s^2); None: no grip limit
+    (|omega_z| <= yaw_rate_max at any speed); default: ``cfg.accel_max_m_s2``.
     """
 
     def __init__(
@@ -66,13 +73,22 @@ class UGVPlant:
         yaw0_rad: float = 0.0,
         v0_m_s: float = 0.0,
         omega0_rad_s: float = 0.0,
+        lateral_accel_limit_m_s2: float | None | str = GRIP_FROM_CONFIG,
     ):
         self.cfg = cfg
+        if lateral_accel_limit_m_s2 == GRIP_FROM_CONFIG:
+            lateral_accel_limit_m_s2 = cfg.accel_max_m_s2
+        if lateral_accel_limit_m_s2 is not None and not (
+                isinstance(lateral_accel_limit_m_s2, (int, float)) and 0.0 < lateral_accel_limit_m_s2 < math.inf):
+            raise ValueError(f"lateral_accel_limit_m_s2 must be a positive finite number or None, "
+                             f"got {lateral_accel_limit_m_s2!r}")
+        self.lateral_accel_limit_m_s2 = lateral_accel_limit_m_s2
+        self._a_lat = math.inf if lateral_accel_limit_m_s2 is None else float(lateral_accel_limit_m_s2)
         p0 = np.asarray(p0_in_W, dtype=float).ravel()
         if p0.shape[0] not in (2, 3):
             raise ValueError(f"p0_in_W must have 2 or 3 elements, got {p0.shape}")
         v0 = clamp(float(v0_m_s), -cfg.speed_max_m_s, cfg.speed_max_m_s)
-        lim = yaw_rate_limit(cfg, v0)
+        lim = yaw_rate_limit(cfg, v0, self._a_lat)
         self.state = UGVState(
             t_s=0.0,
             p_N_in_W=np.array([p0[0], p0[1], 0.0]),
@@ -103,7 +119,8 @@ class UGVPlant:
         if dt_s <= 0.0:
             raise ValueError(f"dt_s must be positive, got {dt_s}")
         s = self.state
-        v_new, w_new = speed_yaw_rate_step(self.cfg, s.v_x, s.omega_z, self._speed_cmd, self._yaw_rate_cmd, dt_s)
+        v_new, w_new = speed_yaw_rate_step(self.cfg, s.v_x, s.omega_z, self._speed_cmd, self._yaw_rate_cmd, dt_s,
+                                           self._a_lat)
         # pose along the arc (exact for constant mean speed and yaw rate over the step)
         v_m, w_m = 0.5 * (s.v_x + v_new), 0.5 * (s.omega_z + w_new)
         dyaw = w_m * dt_s

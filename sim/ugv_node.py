@@ -66,7 +66,8 @@ class SimUGVNode:
         self.physics_dt_s = rates.physics_dt_s
         streams = scenario.streams()
         init = initial_state(scenario, vehicle)
-        self.plant = UGVPlant(vehicle.ugv, init.ugv_position_m, init.ugv_yaw_rad, v0_m_s=init.ugv_speed_m_s)
+        self.plant = UGVPlant(vehicle.ugv, init.ugv_position_m, init.ugv_yaw_rad, v0_m_s=init.ugv_speed_m_s,
+                              lateral_accel_limit_m_s2=scenario.ugv_motion.lateral_accel_limit_m_s2)
         self.encoders = WheelEncoders(vehicle.ugv, sim_cfg.encoders, streams["encoders"])
         self.schedule = scenario.ugv_schedule()
         self.ticks_pub = transport.publisher(topic("ugv_encoders"), robot_id)

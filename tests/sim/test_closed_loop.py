@@ -158,3 +158,14 @@ def test_odometry_source_feeds_the_ugv_agents_estimate(vehicle, sim_cfg):
     j = np.searchsorted(s["t"], stamps_t - 1e-9)
     rising_t = (stamps_t > 1.0) & (stamps_t <= 1.1) & (s["ugv_a_x"][j] > 2.0)
     assert rising_t.sum() >= 4 and np.all(np.abs(a_src[rising_t] - s["ugv_a_x"][j[rising_t]]) < 0.5)
+
+
+def test_the_scenarios_grip_option_reaches_the_ugv_plant(vehicle, sim_cfg):
+    """At 6 m/s a 0.8 rad/s command is cut to 0.5 rad/s by the default grip; off, it is flown."""
+    rates = {}
+    for limit in (3.0, None):
+        sc = scenario(1.5, speed=6.0, yaw_rate=0.8, ugv_speed_m_s=6.0)
+        sc = sc.model_copy(update={"ugv_motion": sc.ugv_motion.model_copy(update={"lateral_accel_limit_m_s2": limit})})
+        rates[limit] = run_trial(sc, HoverController(), vehicle, sim_cfg).series["ugv_omega_z"]
+    assert np.max(rates[3.0]) == pytest.approx(0.5, rel=1e-6)
+    assert np.max(rates[None]) > 0.75

@@ -108,3 +108,14 @@ def test_initial_state_on_reference_with_gimbal_on_target(vehicle):
     unperturbed = initial_state(parse_config(BASE, Scenario), vehicle)
     assert np.allclose(a.p_B_in_W, b.p_B_in_W)
     assert 0.0 < np.linalg.norm(a.p_B_in_W - unperturbed.p_B_in_W) < 1.5
+
+
+def test_grip_option_defaults_on_and_the_no_grip_file_flies_the_same_trials():
+    on = load_scenario("scenarios/random.yaml")
+    off = load_scenario("scenarios/random_no_grip.yaml")
+    assert on.ugv_motion.lateral_accel_limit_m_s2 == 3.0 and off.ugv_motion.lateral_accel_limit_m_s2 is None
+    assert parse_config(BASE, Scenario).ugv_motion.lateral_accel_limit_m_s2 == 3.0
+    for j in (0, 7):
+        assert random_trial_scenario(on, j, 0).ugv_schedule() == random_trial_scenario(off, j, 0).ugv_schedule()
+    with pytest.raises(ConfigError, match=r"ugv_motion\.random\.lateral_accel_limit_m_s2"):
+        parse_config({**BASE, "ugv_motion": {"kind": "random", "lateral_accel_limit_m_s2": 0.0}}, Scenario)

@@ -121,3 +121,26 @@ def test_encoder_counts_are_cumulative_and_forward_positive():
     revs = 1.0 / (2 * math.pi * cfg.wheel_radius_m)
     assert r.left_ticks == r.right_ticks
     assert abs(r.left_ticks - revs * cfg.encoder_ticks_per_rev) <= 1
+
+
+def test_grip_limit_is_an_option_and_off_means_not_limited():
+    cfg = UGVConfig()
+    v, w = 8.0, 0.9  # 7.2 m/s^2 lateral at the commanded rate
+    rates = {}
+    for name, limit in (("default", None), ("3", 3.0), ("2", 2.0), ("off", "off")):
+        kw = {} if name == "default" else {"lateral_accel_limit_m_s2": None if limit == "off" else limit}
+        p = UGVPlant(cfg, v0_m_s=v, **kw)
+        p.set_command(v, w)
+        rates[name] = np.array([s.omega_z for s in run(p, 2.0)])
+    assert np.array_equal(rates["default"], rates["3"])  # the default is the vehicle's accel_max, as before
+    assert rates["3"][-1] == pytest.approx(cfg.accel_max_m_s2 / v, rel=1e-9)
+    assert rates["2"][-1] == pytest.approx(2.0 / v, rel=1e-9)
+    assert rates["off"][-1] == pytest.approx(w, rel=1e-4)  # first-order response to the command, no cut
+    assert rates["off"].max() > 2.0 * rates["3"].max()
+    # below a_lat / w_max the option changes nothing
+    slow = [UGVPlant(cfg, v0_m_s=2.0, **kw) for kw in ({}, {"lateral_accel_limit_m_s2": None})]
+    for p in slow:
+        p.set_command(2.0, 1.0)
+    assert np.array_equal(*[np.array([s.omega_z for s in run(p, 1.0)]) for p in slow])
+    with pytest.raises(ValueError, match="lateral_accel_limit_m_s2"):
+        UGVPlant(cfg, lateral_accel_limit_m_s2=-1.0)
