@@ -10,7 +10,8 @@ from experiments import plots
 from experiments.cliopts import weights_by_method
 from experiments.paper import COMPARE, COMPARE_NOTES, METHOD_LABELS
 from experiments.runner import TrialRun, experiment_command, workers_of
-from experiments.summary import fmt, method_summary, write_json, write_rows_csv
+from experiments.envelope import envelope_summary, report_lines
+from experiments.summary import fmt, method_summary, provenance, provenance_line, write_json, write_rows_csv
 from experiments.trial import TrialJob, check_configs, describe, load_base_scenario, run_job
 
 OUTPUTS = ("summary.json", "trials.csv", "image_scatter.png", "rmse_distribution.png", "outcomes.png", "report.md")
@@ -54,16 +55,23 @@ def run_compare(args) -> int:
         rows = run.run(run_job, jobs, [job_key(j) for j in jobs],
                        f"compare ({args.trials} trials x {len(methods)} methods)", describe)
         wall = time.perf_counter() - t0
+        vehicle = load_vehicle(args.vehicle)
+        q = vehicle.quadrotor
         summary = {"methods": {m: method_summary([r for r in rows if r["method"] == m]) for m in methods}}
+        summary["envelope"] = envelope_summary(rows, lambda r: r["method"], methods, q.speed_max_m_s, q.accel_max_m_s2)
+        pairs = plots.failed_pairs(rows, methods) if "copa" in methods else []
+        summary["baseline_failed_copa_succeeded"] = {m: [j for b, j in pairs if b == m] for m in methods if m != "copa"}
         summary["config"] = {"trials": args.trials, "seed": args.seed, "scenario": str(args.scenario),
                              "workers": workers_of(args), "scheduler": args.scheduler,
                              "wall_s": wall, "predictor": args.predictor,
                              "ugv_motion": args.ugv_motion or "configs/sim.yaml",
                              "weights": options(args)["weights"] or "configs/mpc",
-                             "trial_wall_s_sum": float(sum(r.get("wall_s") or 0.0 for r in rows))}
+                             "trial_wall_s_sum": float(sum(r.get("wall_s") or 0.0 for r in rows)),
+                             "ugv_lateral_accel_limit_m_s2": _grip(jobs)}
+        summary["provenance"] = provenance(args)
         write_json(out / "summary.json", summary)
         write_rows_csv(out / "trials.csv", rows)
-        cam = load_vehicle(args.vehicle).camera
+        cam = vehicle.camera
         plots.image_scatter({m: _uv(rows, m) for m in methods}, cam.u_max_px, cam.v_max_px, out / "image_scatter.png")
         plots.rmse_distribution(rows, methods, out / "rmse_distribution.png")
         plots.outcome_bars(summary["methods"], methods, out / "outcomes.png")
@@ -72,6 +80,12 @@ def run_compare(args) -> int:
     print(f"wrote {out}/summary.json, trials.csv, trials.jsonl, image_scatter.png, rmse_distribution.png, "
           "outcomes.png, report.md")
     return 0
+
+
+def _grip(jobs) -> float | str | None:
+    """The UGV grip limit of the trials (m/s^2; None: off; 'mixed' if the jobs differ)."""
+    limits = {j.scenario["ugv_motion"].get("lateral_accel_limit_m_s2") for j in jobs}
+    return limits.pop() if len(limits) == 1 else "mixed"
 
 
 def _uv(rows, m):
@@ -91,28 +105,51 @@ def report(summary: dict, methods: list[str], args) -> str:
         f"{cfg.get('trial_wall_s_sum', float('nan')):.0f} s). "
         "Paper: Gazebo + PX4 SITL, 30 trials; here: RotorPy plant (see README).",
         "",
-        "| method | successes | Out-of-FOV | Out-of-Range | RMSE (m) | visibility | median px | mean px | paper successes | paper median px |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"UGV grip limit on |v_x omega_z|: {_grip_text(cfg.get('ugv_lateral_accel_limit_m_s2'))} "
+        "(not in the paper; `configs/scenarios/README.md`).",
+        "",
+        "| method | successes | Out-of-FOV | Out-of-Range | failed (crash) | RMSE (m) | visibility | median px | mean px | paper successes | paper median px |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in methods:
         s = summary["methods"][m]
         p = COMPARE.get(m, {})
         lines.append(
             f"| {METHOD_LABELS.get(m, m)} | {s['successes']}/{s['trials']} | {s['out_of_fov']} | {s['out_of_range']} | "
+            f"{s['failed']} | "
             f"{fmt(s['rmse_mean_m'])} | {fmt(100 * s['visibility_rate'] if s['visibility_rate'] is not None else None, '.3f')} % | {fmt(s['median_image_distance_px'], '.0f')} | "
             f"{fmt(s['mean_image_distance_px'], '.0f')} | {p.get('successes', '---')}/30 | {fmt(p.get('median_image_distance_px'), '.0f')} |"
         )
     lines += [
         "",
         "RMSE excludes Out-of-Range trials (as the paper); image distances pool all visible frames;",
-        "'failed' trials (the UAV crashed or a state went non-finite) count in none of the three columns.",
+        "'failed' trials (the UAV crashed, a state went non-finite or the controller raised) are their own column.",
         *COMPARE_NOTES,
         _weights_line(cfg.get("weights")),
         "",
-        "Figures: `image_scatter.png`, `rmse_distribution.png`, `outcomes.png`.",
+        _pairs_line(summary.get("baseline_failed_copa_succeeded") or {}),
+        "",
+        *(report_lines(summary["envelope"], METHOD_LABELS) if summary.get("envelope") else []),
+        provenance_line(summary.get("provenance")),
+        "",
+        "Figures: `image_scatter.png`, `rmse_distribution.png` (raincloud; dotted lines join the trials a baseline "
+        "failed and COPA succeeded, as the paper's), `outcomes.png`.",
         "",
     ]
     return "\n".join(lines)
+
+
+def _grip_text(v) -> str:
+    if v is None:
+        return "off"
+    return f"{v:g} m/s^2" if isinstance(v, (int, float)) else str(v)
+
+
+def _pairs_line(pairs: dict) -> str:
+    parts = [f"{METHOD_LABELS.get(m, m)} {len(js)} ({', '.join(map(str, js))})" if js else f"{METHOD_LABELS.get(m, m)} 0"
+             for m, js in pairs.items()]
+    return "Trials a baseline failed (Out-of-Range or crash) and COPA succeeded: " + ("; ".join(parts) or "none") + "."
+
 
 
 def _where(cfg: dict) -> str:

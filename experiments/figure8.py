@@ -9,12 +9,12 @@ from pathlib import Path
 from experiments.cliopts import weights_by_method
 from experiments.paper import FIGURE8, METHOD_LABELS
 from experiments.runner import TrialRun, experiment_command
-from experiments.summary import fmt, write_json
+from experiments.summary import fmt, provenance, provenance_line, write_json
 from experiments.trial import TrialJob, check_configs, describe, load_base_scenario, run_job
 
 SHAPES = ("standard", "eccentric")
 SCALES = ("small", "medium", "large")
-OUTPUTS = ("summary.json", "report.md")
+OUTPUTS = ("summary.json", "report.md", "figure8_paths.png")
 
 
 def build_jobs(args) -> list[TrialJob]:
@@ -28,7 +28,8 @@ def build_jobs(args) -> list[TrialJob]:
         for scale in SCALES:
             sc = figure8_variant(base, shape, scale).model_dump()
             for m in args.methods:
-                jobs.append(TrialJob(m, sc, i, args.vehicle, args.sim_config, keep_uv=False, tag=f"{shape}/{scale}",
+                jobs.append(TrialJob(m, sc, i, args.vehicle, args.sim_config, keep_uv=False, keep_path=True,
+                                     tag=f"{shape}/{scale}",
                                      predictor=args.predictor, ugv_motion=args.ugv_motion, mpc=weights.get(m)))
             i += 1
     return jobs
@@ -69,17 +70,27 @@ def run_figure8(args) -> int:
     with TrialRun(args, "figure8", options(args), OUTPUTS) as run:
         rows = run.run(run_job, jobs, [job_key(j) for j in jobs], f"figure-8 (6 cells x {len(args.methods)} methods)",
                        describe)
+        from common.config import load_vehicle
+        from experiments import plots
+        from experiments.envelope import envelope_summary
+
+        methods = list(args.methods)
+        q = load_vehicle(args.vehicle).quadrotor
         summary = {"cells": [cell(r) for r in rows],
+                   "envelope": envelope_summary(rows, lambda r: r["method"], methods, q.speed_max_m_s,
+                                                q.accel_max_m_s2),
                    "config": {"scenario": str(args.scenario), "wall_s": time.perf_counter() - t0,
-                              "weights": options(args)["weights"] or "configs/mpc"}}
+                              "weights": options(args)["weights"] or "configs/mpc"},
+                   "provenance": provenance(args)}
         write_json(out / "summary.json", summary)
-        (out / "report.md").write_text(report(summary["cells"], list(args.methods)))
+        plots.figure8_paths(rows, methods, SHAPES, SCALES, out / "figure8_paths.png")
+        (out / "report.md").write_text(report(summary["cells"], methods, summary))
     print((out / "report.md").read_text())
-    print(f"wrote {out}/summary.json, report.md")
+    print(f"wrote {out}/summary.json, report.md, figure8_paths.png")
     return 0
 
 
-def report(cells: list[dict], methods: list[str]) -> str:
+def report(cells: list[dict], methods: list[str], summary: dict | None = None) -> str:
     by = {(c["shape"], c["scale"], c["method"]): c for c in cells}
     head = " | ".join(METHOD_LABELS.get(m, m) for m in methods)
     lines = [
@@ -105,6 +116,13 @@ def report(cells: list[dict], methods: list[str]) -> str:
                     vals.append(f"{ours} ({theirs})")
                 lines.append(f"| {shape} | {scale} | " + " | ".join(vals) + " |")
         lines.append("")
+    if summary is not None:
+        from experiments.envelope import report_lines
+
+        if summary.get("envelope"):
+            lines += report_lines(summary["envelope"], METHOD_LABELS)
+        lines += [provenance_line(summary.get("provenance")), ""]
+    lines += ["Figure: `figure8_paths.png` (the paper's Fig. 8-shape: reference and flown relative paths per cell).", ""]
     return "\n".join(lines)
 
 

@@ -5,11 +5,59 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
+import shlex
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 
-SCALAR_SKIP = ("uv", "series", "status_counts")
+SCALAR_SKIP = ("uv", "series", "status_counts", "path")
+GIT_TIMEOUT_S = 5.0
+
+
+def _git(*args: str) -> str | None:
+    from common.config import REPO_ROOT
+
+    try:
+        r = subprocess.run(["git", "-C", str(REPO_ROOT), *args], capture_output=True, text=True,
+                           timeout=GIT_TIMEOUT_S, env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"})
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return r.stdout if r.returncode == 0 else None
+
+
+def git_commit() -> tuple[str | None, bool | None]:
+    """(HEAD's sha, whether tracked files differ from it) of the checkout this code runs from;
+    (None, None) when it is not a git checkout (an installed package) or git is missing."""
+    from common.config import REPO_ROOT
+
+    top = _git("rev-parse", "--show-toplevel")
+    if top is None or Path(top.strip()).resolve() != REPO_ROOT.resolve():
+        return None, None
+    sha = _git("rev-parse", "HEAD")
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    if sha is None:
+        return None, None
+    return sha.strip(), (None if status is None else bool(status.strip()))
+
+
+def provenance(args=None) -> dict:
+    """What a summary records about how it was made: the commit (``git_commit``: sha and dirty
+    flag, else null) and the command line (``args.argv``, set by ``experiments.cli.main``)."""
+    argv = list(getattr(args, "argv", None) or sys.argv[1:])
+    sha, dirty = git_commit()
+    return {"commit": sha, "dirty": dirty, "argv": argv, "command": "copa " + shlex.join(argv)}
+
+
+def provenance_line(prov: dict | None) -> str:
+    """The reports' line on how the results were made (a ``provenance`` dict)."""
+    if not prov:
+        return "Made at: not recorded."
+    commit = (f"`{prov['commit'][:12]}`" + (" (with uncommitted changes)" if prov.get("dirty") else "")
+              if prov.get("commit") else "unknown (not a git checkout)")
+    return f"Made at commit {commit} by `{prov.get('command', '')}`."
 
 
 def _finite_mean(vals) -> float:

@@ -6,7 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SERIES_FOR_PLOTS = ("t", "p_B_in_N", "p_ref", "u_I", "v_I", "visible", "gimbal_angle", "cmd_omega", "omega_B", "ugv_v_x", "ugv_a_x", "ugv_omega_z")
+SERIES_FOR_PLOTS = ("t", "p_B_in_N", "p_ref", "u_I", "v_I", "visible", "gimbal_angle", "cmd_omega", "omega_B", "ugv_v_x",
+                    "ugv_a_x", "ugv_omega_z")
+PATH_HZ = 10.0  # rate of the decimated relative path a row keeps (keep_path)
 
 
 @dataclass(frozen=True)
@@ -18,6 +20,7 @@ class TrialJob:
     sim_path: str = "sim.yaml"
     keep_uv: bool = True  # image coordinates of the visible frames, for the scatter plot
     keep_series: bool = False  # the time series needed by plots.trial_overview
+    keep_path: bool = False  # the relative path in N at PATH_HZ (flown and reference x-y), for path figures
     tag: str = ""  # free label carried into the row (e.g. figure-8 cell)
     predictor: str = "zoh"  # target-motion predictor: 'zoh' | 'tcn'
     ugv_motion: str | None = None  # 'truth' | 'odometry' overrides the sim config's ugv_motion.source
@@ -78,9 +81,30 @@ def simulate(job, record: bool, model_path: str | None = None):
     return vehicle, scenario, run_trial(scenario, factory, vehicle, sim_cfg, record=record)
 
 
+def decimated_path(series: dict, rate_hz: float = PATH_HZ) -> dict:
+    """{'t': (M,), 'flown_N': (M, 2), 'ref_N': (M, 2)} float32: x-y of B in N, flown and reference,
+    every 1 / rate_hz s of the trial's series (m, s)."""
+    t = series["t"]
+    step = max(1, int(round(1.0 / (rate_hz * (t[1] - t[0]))))) if t.size > 1 else 1
+    sl = slice(0, None, step)
+    return {"t": t[sl].astype(np.float32), "flown_N": series["p_B_in_N"][sl, :2].astype(np.float32),
+            "ref_N": series["p_ref"][sl, :2].astype(np.float32)}
+
+
+def envelope_fields(vehicle, series: dict) -> dict:
+    """The row's ``env_*`` window counts (``experiments.envelope``) of a recorded trial."""
+    from experiments.envelope import WINDOW_S, trial_envelope
+
+    t = series["t"]
+    period = float(t[1] - t[0]) if t.size > 1 else WINDOW_S  # under two samples: no window either way
+    q = vehicle.quadrotor
+    return trial_envelope(series, period, q.speed_max_m_s, q.accel_max_m_s2)
+
+
 def run_job(job: TrialJob) -> dict:
-    """Run the trial; return a flat row of metrics (+ 'uv' (N, 2) float32, + 'series')."""
-    _, scenario, result = simulate(job, record=job.keep_series)
+    """Run the trial; return a flat row of metrics and envelope counts (+ 'uv' (N, 2) float32,
+    + 'series', + 'path')."""
+    vehicle, scenario, result = simulate(job, record=True)  # recording costs ~nothing; the envelope needs it
     m = result.metrics
     row = {
         "trial": job.trial,
@@ -98,11 +122,14 @@ def run_job(job: TrialJob) -> dict:
         "error": result.error,
     }
     s = result.series
+    row.update(envelope_fields(vehicle, s))
     if job.keep_uv and s:
         vis = s["visible"].astype(bool)
         row["uv"] = np.stack([s["u_I"][vis], s["v_I"][vis]], axis=1).astype(np.float32)
     if job.keep_series and s:
         row["series"] = {k: s[k] for k in SERIES_FOR_PLOTS if k in s}
+    if job.keep_path and s:
+        row["path"] = decimated_path(s)
     return row
 
 
