@@ -75,7 +75,7 @@ def _eval(args) -> int:
             return 2
     cfg = load_cfg(args)
     try:
-        summary = run_eval(args.log, args.out, args.model, cfg, bootstrap=args.bootstrap)
+        summary = run_eval(args.log, args.out, args.model, cfg, bootstrap=args.bootstrap, args=args)
     except LogFormatError as err:
         print(f"error: {err}")
         return 2

@@ -15,13 +15,15 @@ from uav_agent.prediction.evaluate import evaluate_logs
 
 
 def run_eval(log_paths, out: str | Path, model_path=None, cfg: PredictorConfig | None = None,
-             bootstrap: int | None = None) -> dict:
-    """Evaluate; write ``out/summary.json`` and ``out/ec.png``; return the summary."""
-    from experiments.summary import write_json
+             bootstrap: int | None = None, args=None) -> dict:
+    """Evaluate; write ``out/summary.json`` (with the commit and command line of ``args``,
+    ``experiments.summary.provenance``) and ``out/ec.png``; return the summary."""
+    from experiments.summary import provenance, write_json
 
     if isinstance(log_paths, (str, Path)):
         log_paths = [log_paths]
     summary = evaluate_logs(log_paths, model_path, cfg, bootstrap)
+    summary["provenance"] = provenance(args)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "summary.json", summary)

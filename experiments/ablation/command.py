@@ -56,7 +56,10 @@ def run_ablation(args) -> int:
     from experiments.ablation.figures import ablation_panels
     from experiments.ablation.report import report
     from experiments.ablation.transition import transition_figure
-    from experiments.summary import write_json, write_rows_csv
+    from common.config import load_vehicle
+    from experiments.envelope import envelope_summary
+    from experiments.summary import provenance, write_json, write_rows_csv
+    from experiments.ablation.stats import PREDICTOR_PAIR
     from experiments.trial import check_configs
 
     out: Path = args.out
@@ -79,6 +82,10 @@ def run_ablation(args) -> int:
                              "error_window_s": args.error_window, "rate_window_s": args.rate_window,
                              "ugv_motion": args.ugv_motion or "configs/sim.yaml",
                              "weights": options(args)["weights"] or "configs/mpc"}
+        q = load_vehicle(args.vehicle).quadrotor
+        summary["envelope"] = envelope_summary(rows, lambda r: r["predictor"], PREDICTOR_PAIR, q.speed_max_m_s,
+                                               q.accel_max_m_s2)
+        summary["provenance"] = provenance(args)
         write_json(out / "summary.json", summary)
         write_rows_csv(out / "trials.csv", [{k: v for k, v in r.items() if k != "events"} for r in rows])
         write_rows_csv(out / "events.csv", events)

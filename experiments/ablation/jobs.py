@@ -30,7 +30,7 @@ class AblationJob:
 def run_ablation_job(job: AblationJob) -> dict:
     """Run the trial (``experiments.trial.simulate``: COPA with ``job.predictor``); return the
     trial's metrics row with its max error and its motion-change events."""
-    from experiments.trial import simulate
+    from experiments.trial import envelope_fields, simulate
 
     vehicle, scenario, result = simulate(job, record=True, model_path=job.model_path)
     s = result.series
@@ -49,6 +49,7 @@ def run_ablation_job(job: AblationJob) -> dict:
         "wall_s": result.timing.get("wall_s", math.nan),
         "error": result.error,
         "events": event_stats(s, changes, job.error_window_s, job.rate_window_s),
+        **envelope_fields(vehicle, s),
     }
 
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 
+from experiments.envelope import report_lines
+from experiments.summary import provenance_line
+
 
 def report(s: dict) -> str:
     n = s["trials"]
@@ -36,6 +39,12 @@ def report(s: dict) -> str:
         f"Discordant pairs: {s['discordant_favor_tcn']} favor TCN, {s['discordant_favor_zoh']} favor ZOH; "
         f"McNemar (continuity-corrected) chi2(1) = {s['mcnemar_chi2']:.3f}, p = {s['p_value']:.3f} "
         "(paper: 16 vs 5, chi2 = 4.762, p = 0.029).",
+        "",
+    ]
+    if s.get("envelope"):
+        lines += report_lines(s["envelope"], {"zoh": "COPA, ZOH", "tcn": "COPA, TCN"})
+    lines += [
+        provenance_line(s.get("provenance")),
         "",
         "Figures: `ablation_panels.png` (a-d of the paper's ablation figure), `transition.png`.",
         "",

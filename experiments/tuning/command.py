@@ -225,7 +225,9 @@ def run_tune(args) -> int:
         write_trials_csv(folder / "trials.csv", study, rows_by_trial(folder, K), never_visible_px)
         studies = [optuna.load_study(study_name=s, storage=storage) for s in optuna.get_all_study_names(storage)]
         studies = [s for s in studies if SETTINGS_ATTR in s.user_attrs]
-        report = write_report(out, studies)
+        from experiments.summary import provenance
+
+        report = write_report(out, studies, provenance(args))
     print(f"tune {name}: {len(trials)} complete trials ({len(trials) - done0} in this run, {wall:.0f} s wall); "
           f"best loss {min((t.value for t in trials), default=math.nan):.4f}")
     print(f"wrote {folder}/best.yaml, {folder}/trials.csv, {out}/convergence.png, {report}")

@@ -133,6 +133,8 @@ def study_section(study, folder: Path) -> list[str]:
            f"FOV-exit fraction {terms['fov_exit_fraction']:.4f}, failed {terms['failed']:.2f}" if terms else "")
         + f". Base config (trial 0): loss {_fmt(next((t.value for t in trials if t.number == 0), None))}.",
         "",
+        _envelope_line(rows.get(best.number)),
+        "",
         f"Weights file: `{study.study_name}/best.yaml` (`--weights {folder}/{study.study_name}/best.yaml`).",
         "",
         "| parameter | unit | range searched | base | best |",
@@ -145,7 +147,21 @@ def study_section(study, folder: Path) -> list[str]:
     return lines + [""]
 
 
-def write_report(folder: Path, studies: list) -> Path:
+def _envelope_line(rows: list[dict] | None) -> str:
+    """The best trial's envelope on its scenarios (``experiments.envelope``), one line."""
+    from experiments.envelope import summarize_envelope
+
+    e = summarize_envelope(rows or [])
+    if e is None:
+        return "Envelope of the best trial: not recorded (simulations stored before it was)."
+    pct = lambda v: "---" if v is None else f"{100.0 * v:.2f} %"  # noqa: E731
+    return (f"Envelope of the best trial (0.1 s windows, `experiments/envelope.py`): the UAV over the envelope "
+            f"(configs/vehicle.yaml) in {pct(e['uav_over_fraction'])} of {e['windows']} windows (peak {e['uav_accel_peak_m_s2']:.1f} m/s^2), "
+            f"the UGV in {pct(e['ugv_over_fraction'])}; of the UAV's, {pct(e['uav_over_after_ugv_fraction'])} with "
+            "the UGV over in the same window or the 1 s before.")
+
+
+def write_report(folder: Path, studies: list, prov: dict | None = None) -> Path:
     convergence_plot(studies, folder / "convergence.png")
     lines = [
         "# Tuning: Optuna TPE on the paper's composite loss",
@@ -162,6 +178,8 @@ def write_report(folder: Path, studies: list) -> Path:
     ]
     for study in studies:
         lines += study_section(study, folder)
-    lines.append(f"Written {_dt.datetime.now().isoformat(timespec='seconds')}.")
+    from experiments.summary import provenance_line
+
+    lines.append(f"Written {_dt.datetime.now().isoformat(timespec='seconds')}. {provenance_line(prov)}")
     (folder / "report.md").write_text("\n".join(lines) + "\n")
     return folder / "report.md"
