@@ -71,6 +71,24 @@ def methods_list(text: str) -> list[str]:
     return names
 
 
+def choice_list(choices, what: str):
+    """A type: comma-separated names from ``choices``, each once, in the order given."""
+
+    def parse(text: str) -> list[str]:
+        names = [c.strip() for c in text.split(",") if c.strip()]
+        bad = [c for c in names if c not in choices]
+        if bad:
+            raise argparse.ArgumentTypeError(f"unknown {what}(s) {bad}; choose from {list(choices)}")
+        if not names:
+            raise argparse.ArgumentTypeError(f"expected one or more of {list(choices)}")
+        if len(set(names)) != len(names):
+            raise argparse.ArgumentTypeError(f"a {what} is named twice in {text!r}")
+        return names
+
+    parse.__name__ = f"comma-separated {what}s"
+    return parse
+
+
 def method_name(text: str) -> str:
     from uav_agent.control.controllers import METHODS
 

@@ -1,4 +1,4 @@
-"""``copa demo``, ``copa experiment compare|figure8|ablation|tune`` and ``copa bench`` (argparse only
+"""``copa demo``, ``copa experiment compare|figure8|ablation|tune|gimbal-conditions`` and ``copa bench`` (argparse only
 at this edge; every option has a validating type from ``common.cliargs`` / ``experiments.cliopts``).
 
 The experiment commands share ``--workers``/``--scheduler`` (where trials run), ``--out`` with
@@ -74,10 +74,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     f8.set_defaults(func=_run_figure8)
 
     from experiments.ablation import register_ablation
+    from experiments.gimbal_conditions.command import register_gimbal_conditions
     from experiments.tuning.command import register_tune
 
     register_ablation(exp_sub)
     register_tune(exp_sub)
+    register_gimbal_conditions(exp_sub)
     exp.set_defaults(func=lambda a: (exp.print_help(), 2)[1])
 
     bench = sub.add_parser("bench", help="timing benchmarks (MPC step, IPOPT reference, sim real-time factor, ...)")

@@ -40,3 +40,23 @@ FIGURE8 = {
 }
 
 METHOD_LABELS = {"copa": "COPA", "coni": "CoNi", "coni-poi": "CoNi-POI", "coni-pid": "CoNi-PID"}
+
+# Real-world gimbal-compensation test (Fig. realworld_exp1), from the text: "Case (b) raises
+# omega_rel from 0.5 to 0.9 rad/s; (c) also raises omega_ugv from 0.5 to 0.8 rad/s, producing 43 deg
+# body pitch and an 83 deg gimbal angle; and (d) raises r_rel from 1 to 1.8 m, producing 33 deg pitch
+# and again an 83 deg gimbal angle. [...] no vertical-FOV exit is observed in the four tested
+# conditions." Case (a) is the base: omega_ugv 0.5, omega_rel 0.5, r_rel 1 m. The paper gives
+# neither r_ugv (nor the UGV's speed) nor the flight height nor the directions of rotation.
+GIMBAL_CONDITIONS = {
+    "a": {"omega_ugv_rad_s": 0.5, "omega_rel_rad_s": 0.5, "r_rel_m": 1.0},
+    "b": {"omega_ugv_rad_s": 0.5, "omega_rel_rad_s": 0.9, "r_rel_m": 1.0},
+    "c": {"omega_ugv_rad_s": 0.8, "omega_rel_rad_s": 0.9, "r_rel_m": 1.0},
+    "d": {"omega_ugv_rad_s": 0.8, "omega_rel_rad_s": 0.9, "r_rel_m": 1.8},
+}
+# what the paper reports per condition (None: not given); every condition: no vertical-FOV exit
+GIMBAL_PAPER = {
+    "a": {"peak_pitch_deg": None, "gimbal_peak_deg": None, "vfov_exits": 0},
+    "b": {"peak_pitch_deg": None, "gimbal_peak_deg": None, "vfov_exits": 0},
+    "c": {"peak_pitch_deg": 43.0, "gimbal_peak_deg": 83.0, "vfov_exits": 0},
+    "d": {"peak_pitch_deg": 33.0, "gimbal_peak_deg": 83.0, "vfov_exits": 0},
+}

@@ -62,6 +62,14 @@ class TrialMetrics:
         return d
 
 
+def body_pitch_rad(q_wxyz: np.ndarray) -> np.ndarray:
+    """ZYX-Euler pitch (rad) of (K, 4) scalar-first quaternions of B (FLU): positive with x_B below
+    the horizon (nose down). The same for q_N_B and q_W_B, since N and W differ by a yaw."""
+    q = np.asarray(q_wxyz, dtype=float).reshape(-1, 4)
+    w, x, y, z = q.T
+    return np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+
+
 def tracking_rmse(p_B_in_N: np.ndarray, p_ref: np.ndarray) -> float:
     """sqrt(mean_k ||p_B_in_N_k - p_ref_k||^2) in m; p_B_in_N, p_ref (K, 3)."""
     p_B_in_N, p_ref = np.asarray(p_B_in_N, dtype=float), np.asarray(p_ref, dtype=float)

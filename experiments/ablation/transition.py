@@ -54,9 +54,10 @@ TRANSITION_ONSET_S = 8.0
 
 
 def _pitch_deg(q_wxyz: np.ndarray) -> np.ndarray:
-    """Pitch (ZYX Euler, deg) of (K, 4) scalar-first quaternions."""
-    w, x, y, z = (q_wxyz[:, i] for i in range(4))
-    return np.degrees(np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)))
+    """Pitch (ZYX Euler, deg) of (K, 4) scalar-first quaternions (``sim.metrics.body_pitch_rad``)."""
+    from sim.metrics import body_pitch_rad
+
+    return np.degrees(body_pitch_rad(q_wxyz))
 
 
 def fly_transition(model_path=None, vehicle_path: str = "vehicle.yaml", sim_path: str = "sim.yaml",

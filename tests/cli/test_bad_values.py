@@ -55,6 +55,7 @@ KIND_OF_TYPE = {
     # experiments' own types (experiments/cliopts.py)
     "method_name": "method",
     "methods_list": "methods",
+    "choice_list.<locals>.parse": "choice_list",
     "weights_file": "weights",
     "scheduler_address": "scheduler",
     "study_name": "study",
@@ -132,6 +133,7 @@ def bad_values(kind: str, action: argparse.Action, scratch: Path) -> list[str]:
         "bind_host_port": ["nohost", "h:70000"],
         "method": ["bogus-method"],
         "methods": ["copa,bogus-method", ""],
+        "choice_list": ["bogus-choice", ""],
         "weights": [missing, "bogus-method=configs/mpc/copa.yaml"],
         "scheduler": ["nonsense", "tcp://127.0.0.1:0"],
         "study": ["a/b c"],
