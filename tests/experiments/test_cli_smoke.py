@@ -53,7 +53,43 @@ def test_compare_writes_summary_csv_figures_and_report(tmp_path):
     assert len(rows) == 1 + 4
     for png in ("image_scatter.png", "rmse_distribution.png", "outcomes.png"):
         assert (out / png).stat().st_size > 10_000
-    assert "paper" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "paper" in report and "failed (crash)" in report and "## Envelope" in report
+    env = s["envelope"]
+    assert env["definition"]["window_s"] == 0.1 and env["definition"]["accel_max_m_s2"] == 3.0
+    for m in ("copa", "coni-pid"):
+        e = env["methods"][m]
+        assert e["trials"] == 2 and e["windows"] == 2 * 30  # 3 s = 30 windows of 0.1 s per trial
+        assert 0.0 <= e["uav_over_fraction"] <= 1.0 and 0.0 <= e["ugv_over_fraction"] <= 1.0
+    assert set(s["baseline_failed_copa_succeeded"]) == {"coni-pid"}
+    assert s["config"]["ugv_lateral_accel_limit_m_s2"] == 3.0
+    check_provenance(s, ["experiment", "compare", "--trials", "2"])
+
+
+def check_provenance(summary: dict, argv_start: list[str]) -> None:
+    """The summary names the command line and the commit it was made at (this checkout's HEAD)."""
+    p = summary["provenance"]
+    assert p["argv"][:len(argv_start)] == argv_start and p["command"].startswith("copa " + " ".join(argv_start))
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.returncode == 0:
+        assert p["commit"] == head.stdout.strip() and isinstance(p["dirty"], bool)
+    else:
+        assert p["commit"] is None
+
+
+def test_compare_flies_the_same_trials_without_the_ugv_grip_limit():
+    from experiments.cli import build_parser
+    from experiments.compare import _grip, build_jobs
+
+    jobs = {}
+    for name in ("random", "random_no_grip"):
+        args = build_parser().parse_args(["experiment", "compare", "--trials", "2", "--scenario",
+                                          f"scenarios/{name}.yaml", "--out", "unused"])
+        jobs[name] = build_jobs(args)
+    assert _grip(jobs["random"]) == 3.0 and _grip(jobs["random_no_grip"]) is None
+    for a, b in zip(jobs["random"], jobs["random_no_grip"]):
+        assert a.scenario["seed"] == b.scenario["seed"] and a.scenario["ugv_motion"]["kind"] == "random"
+        assert {**a.scenario["ugv_motion"], "lateral_accel_limit_m_s2": None} == b.scenario["ugv_motion"]
 
 
 def test_figure8_writes_the_table(tmp_path):
@@ -66,6 +102,18 @@ def test_figure8_writes_the_table(tmp_path):
         assert set(c) >= {"shape", "scale", "method", "out_of_range", "rmse_m", "visibility_rate",
                           "mean_image_distance_px", "std_image_distance_px"}
     assert "Tracking RMSE" in (out / "report.md").read_text()
+    assert (out / "figure8_paths.png").stat().st_size > 20_000
+    s = json.loads((out / "summary.json").read_text())
+    assert s["envelope"]["methods"]["copa"]["trials"] == 6
+    check_provenance(s, ["experiment", "figure8"])
+    from experiments.store import ResultStore
+
+    store = ResultStore(out)
+    store.reload()  # reading needs no lock
+    row = store.row("copa/eccentric/large")
+    p = row["path"]  # the flown path at 10 Hz beside the reference, x-y in N
+    assert p["t"].shape == (21,) and p["flown_N"].shape == (21, 2) and p["ref_N"].shape == (21, 2)
+    assert abs(float(p["ref_N"][:, 0].max()) - float(p["flown_N"][:, 0].max())) < 1.0
 
 
 def test_demo_prints_summary_and_writes_plot(tmp_path):

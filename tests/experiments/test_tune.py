@@ -83,6 +83,7 @@ def test_small_study_resumed_to_an_exact_count_exports_weights_that_compare_flie
     assert cfg.model_dump() == apply("coni", load_mpc_config("coni"), best.params).model_dump()
     report = (out / "report.md").read_text()
     assert "convergence.png" in report and "Q.position_xy" in report and (out / "convergence.png").stat().st_size > 5000
+    assert "Envelope of the best trial" in report and "Made at commit" in report
     # the exported file is what --weights takes
     cmp_out = tmp_path / "cmp"
     r = copa("experiment", "compare", "--trials", "1", "--duration", "2", "--methods", "coni", "--workers", "1",
