@@ -120,6 +120,7 @@ def test_sigint_keeps_finished_trials_and_resume_completes_the_run(tmp_path):
 
 def _summary(out: Path) -> dict:
     s = json.loads((out / "summary.json").read_text())
+    assert s.pop("provenance")["argv"][:2] == ["experiment", "compare"]  # how it was made: --resume vs --force
     for k in ("wall_s", "trial_wall_s_sum"):
         s["config"].pop(k)
     for m in s["methods"].values():
