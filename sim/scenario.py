@@ -34,7 +34,17 @@ class ScriptedCommand(StrictModel):
     yaw_rate_rad_s: float
 
 
-class ScriptedMotion(StrictModel):
+class _MotionBase(StrictModel):
+    """What both kinds of UGV motion share: the plant's grip limit (``sim.ugv.UGVPlant``)."""
+
+    lateral_accel_limit_m_s2: float | None = Field(
+        3.0, gt=0.0,
+        description="grip: |v_x omega_z| <= this (m/s^2, the yaw rate is cut at speed); null: no grip limit "
+                    "(|omega_z| <= yaw_rate_max at any speed). Not in the paper; 3.0 = the UGV's accel_max_m_s2, "
+                    "as the plant had it before it was an option")
+
+
+class ScriptedMotion(_MotionBase):
     kind: Literal["scripted"]
     commands: list[ScriptedCommand] = Field(min_length=1)
 
@@ -48,7 +58,7 @@ class ScriptedMotion(StrictModel):
         return self
 
 
-class RandomMotion(StrictModel):
+class RandomMotion(_MotionBase):
     """New (speed, yaw rate) commands drawn uniformly every command_period_s from the seed."""
 
     kind: Literal["random"]
@@ -164,20 +174,20 @@ def initial_state(scenario: Scenario, vehicle: VehicleConfig) -> InitialState:
     R_W_N = rot_z(yaw_N)
     # the UGV starts at constant speed, not turning: v_B_in_W = v_N + R_W_N v_ref
     v_N = ini.ugv_speed_m_s * np.array([math.cos(yaw_N), math.sin(yaw_N), 0.0])
-    p_rel = p_ref + pert.position_sigma_m * n[0:3]
-    v_rel = v_ref + pert.velocity_sigma_m_s * n[3:6]
+    p_B_in_N = p_ref + pert.position_sigma_m * n[0:3]
+    v_B_in_N = v_ref + pert.velocity_sigma_m_s * n[3:6]
     yaw_rel = math.radians(ini.uav_yaw_in_N_deg + pert.yaw_sigma_deg * n[6])
     p0 = np.array([ini.ugv_position_m[0], ini.ugv_position_m[1], 0.0])
     g = vehicle.gimbal
-    theta = pointing_angle(p_rel, yaw_rel, np.asarray(g.p_C_in_B_m)) + math.radians(pert.gimbal_sigma_deg) * n[7]
+    gimbal_angle = pointing_angle(p_B_in_N, yaw_rel, np.asarray(g.p_C_in_B_m)) + math.radians(pert.gimbal_sigma_deg) * n[7]
     return InitialState(
         ugv_position_m=tuple(ini.ugv_position_m),
         ugv_yaw_rad=yaw_N,
         ugv_speed_m_s=ini.ugv_speed_m_s,
-        p_B_in_W=p0 + R_W_N @ p_rel,
-        v_B_in_W=v_N + R_W_N @ v_rel,
+        p_B_in_W=p0 + R_W_N @ p_B_in_N,
+        v_B_in_W=v_N + R_W_N @ v_B_in_N,
         q_W_B=quat_from_yaw(yaw_N + yaw_rel),
-        gimbal_angle_rad=float(np.clip(theta, g.angle_min, g.angle_max)),
+        gimbal_angle_rad=float(np.clip(gimbal_angle, g.angle_min_rad, g.angle_max_rad)),
     )
 
 

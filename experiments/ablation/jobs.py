@@ -30,11 +30,11 @@ class AblationJob:
 def run_ablation_job(job: AblationJob) -> dict:
     """Run the trial (``experiments.trial.simulate``: COPA with ``job.predictor``); return the
     trial's metrics row with its max error and its motion-change events."""
-    from experiments.trial import simulate
+    from experiments.trial import envelope_fields, simulate
 
     vehicle, scenario, result = simulate(job, record=True, model_path=job.model_path)
     s = result.series
-    err = np.linalg.norm(s["p_rel"] - s["p_ref"], axis=1)
+    err = np.linalg.norm(s["p_B_in_N"] - s["p_ref"], axis=1)
     u = vehicle.ugv
     changes = motion_changes(scenario.ugv_schedule(), u.speed_max_m_s, u.yaw_rate_max_rad_s)
     return {
@@ -49,6 +49,7 @@ def run_ablation_job(job: AblationJob) -> dict:
         "wall_s": result.timing.get("wall_s", math.nan),
         "error": result.error,
         "events": event_stats(s, changes, job.error_window_s, job.rate_window_s),
+        **envelope_fields(vehicle, s),
     }
 
 

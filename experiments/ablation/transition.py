@@ -54,9 +54,10 @@ TRANSITION_ONSET_S = 8.0
 
 
 def _pitch_deg(q_wxyz: np.ndarray) -> np.ndarray:
-    """Pitch (ZYX Euler, deg) of (K, 4) scalar-first quaternions."""
-    w, x, y, z = (q_wxyz[:, i] for i in range(4))
-    return np.degrees(np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)))
+    """Pitch (ZYX Euler, deg) of (K, 4) scalar-first quaternions (``sim.metrics.body_pitch_rad``)."""
+    from sim.metrics import body_pitch_rad
+
+    return np.degrees(body_pitch_rad(q_wxyz))
 
 
 def fly_transition(model_path=None, vehicle_path: str = "vehicle.yaml", sim_path: str = "sim.yaml",
@@ -138,10 +139,10 @@ def transition_figure(path: Path, model_path=None, vehicle_path: str = "vehicle.
     ax.legend(fontsize=7)
     ax = axes[3]
     i0 = int(np.argmin(np.abs(t - t_cap)))
-    p0, yaw0 = series["p_ugv_W"][i0], series["ugv_yaw"][i0]
+    p0, yaw0 = series["p_N_in_W"][i0], series["ugv_yaw"][i0]
     R = np.array([[math.cos(yaw0), math.sin(yaw0)], [-math.sin(yaw0), math.cos(yaw0)]])
     mt = (t >= t[i0]) & (t <= t[i0] + 2.0)
-    truth_xy = (series["p_ugv_W"][mt, :2] - p0[:2]) @ R.T
+    truth_xy = (series["p_N_in_W"][mt, :2] - p0[:2]) @ R.T
     ax.plot(truth_xy[:, 0], truth_xy[:, 1], color="k", lw=1.2, label="truth")
     for name in PREDICTOR_PAIR:
         _, v0, a, w = captured[name]["call"]

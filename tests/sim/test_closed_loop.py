@@ -49,13 +49,13 @@ def test_hover_controller_stays_near_its_start(vehicle, sim_cfg):
     assert ctrl.reset_at == 0.0 and ctrl.calls == 200 and r.status_counts == {"ok": 200}
     assert len(seen) == 1 and np.allclose(seen[0].sample(0.0)[0], [[1.0, 0.0, 2.0]])
     s = r.series
-    assert s["t"].shape == (201,) and s["p_rel"].shape == (201, 3) and s["x_meas"].shape == (201, 13)
-    assert np.max(np.linalg.norm(s["p_rel"] - [1.0, 0.0, 2.0], axis=1)) < 0.02
+    assert s["t"].shape == (201,) and s["p_B_in_N"].shape == (201, 3) and s["x_meas"].shape == (201, 13)
+    assert np.max(np.linalg.norm(s["p_B_in_N"] - [1.0, 0.0, 2.0], axis=1)) < 0.02
     assert r.metrics.rmse_m < 0.02 and r.metrics.visibility_rate == 1.0
     assert r.metrics.max_speed_m_s < 0.05
     assert np.all(s["visible"]) and np.allclose(s["ugv_v_x"], 0.0)
     # the controller saw noisy truth, close to it
-    assert np.max(np.abs(s["x_meas"][:-1, :3] - s["p_rel"][:-1])) < 0.15
+    assert np.max(np.abs(s["x_meas"][:-1, :3] - s["p_B_in_N"][:-1])) < 0.15
     assert r.timing["controller_ms_p50"] >= 0 and r.timing["plant_ms_mean"] > 0
     assert s["encoder_ticks"].shape == (100, 3)
 
@@ -158,3 +158,14 @@ def test_odometry_source_feeds_the_ugv_agents_estimate(vehicle, sim_cfg):
     j = np.searchsorted(s["t"], stamps_t - 1e-9)
     rising_t = (stamps_t > 1.0) & (stamps_t <= 1.1) & (s["ugv_a_x"][j] > 2.0)
     assert rising_t.sum() >= 4 and np.all(np.abs(a_src[rising_t] - s["ugv_a_x"][j[rising_t]]) < 0.5)
+
+
+def test_the_scenarios_grip_option_reaches_the_ugv_plant(vehicle, sim_cfg):
+    """At 6 m/s a 0.8 rad/s command is cut to 0.5 rad/s by the default grip; off, it is flown."""
+    rates = {}
+    for limit in (3.0, None):
+        sc = scenario(1.5, speed=6.0, yaw_rate=0.8, ugv_speed_m_s=6.0)
+        sc = sc.model_copy(update={"ugv_motion": sc.ugv_motion.model_copy(update={"lateral_accel_limit_m_s2": limit})})
+        rates[limit] = run_trial(sc, HoverController(), vehicle, sim_cfg).series["ugv_omega_z"]
+    assert np.max(rates[3.0]) == pytest.approx(0.5, rel=1e-6)
+    assert np.max(rates[None]) > 0.75
