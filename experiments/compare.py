@@ -95,6 +95,13 @@ def _uv(rows, m):
     return np.concatenate(parts) if parts else np.zeros((0, 2))
 
 
+def _perception_text(perception: str) -> str:
+    if perception == "tags":
+        return ("tags (rendered 30 Hz camera frames, the AprilTag-bundle detector and the relative-state "
+                "estimator, as on the robot)")
+    return "truth (the measurement model: the true relative state with noise and latency)"
+
+
 def report(summary: dict, methods: list[str], args) -> str:
     cfg = summary["config"]
     lines = [
@@ -105,11 +112,14 @@ def report(summary: dict, methods: list[str], args) -> str:
         f"{cfg.get('trial_wall_s_sum', float('nan')):.0f} s). "
         "Paper: Gazebo + PX4 SITL, 30 trials; here: RotorPy plant (see README).",
         "",
+        f"Perception: {_perception_text(cfg.get('perception', 'truth'))}",
+        "",
         f"UGV grip limit on |v_x omega_z|: {_grip_text(cfg.get('ugv_lateral_accel_limit_m_s2'))} "
         "(not in the paper; `configs/scenarios/README.md`).",
         "",
-        "| method | successes | Out-of-FOV | Out-of-Range | failed (crash) | RMSE (m) | visibility | median px | mean px | paper successes | paper median px |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| method | successes | Out-of-FOV | Out-of-Range | failed (crash) | RMSE (m) | visibility | median px | mean px | "
+        "state RMSE (m) | paper successes | paper median px |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in methods:
         s = summary["methods"][m]
@@ -118,11 +128,13 @@ def report(summary: dict, methods: list[str], args) -> str:
             f"| {METHOD_LABELS.get(m, m)} | {s['successes']}/{s['trials']} | {s['out_of_fov']} | {s['out_of_range']} | "
             f"{s['failed']} | "
             f"{fmt(s['rmse_mean_m'])} | {fmt(100 * s['visibility_rate'] if s['visibility_rate'] is not None else None, '.3f')} % | {fmt(s['median_image_distance_px'], '.0f')} | "
-            f"{fmt(s['mean_image_distance_px'], '.0f')} | {p.get('successes', '---')}/30 | {fmt(p.get('median_image_distance_px'), '.0f')} |"
+            f"{fmt(s['mean_image_distance_px'], '.0f')} | {fmt(s.get('estimate_rmse_m'), '.3f')} | "
+            f"{p.get('successes', '---')}/30 | {fmt(p.get('median_image_distance_px'), '.0f')} |"
         )
     lines += [
         "",
         "RMSE excludes Out-of-Range trials (as the paper); image distances pool all visible frames;",
+        "'state RMSE': the relative position the controller was given against the truth (the estimator's with tags);",
         "'failed' trials (the UAV crashed, a state went non-finite or the controller raised) are their own column.",
         *COMPARE_NOTES,
         _weights_line(cfg.get("weights")),

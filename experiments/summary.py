@@ -82,6 +82,7 @@ def method_summary(rows: list[dict]) -> dict:
         "median_image_distance_px": float(np.median(d)) if d.size else float("nan"),
         "mean_image_distance_px": float(d.mean()) if d.size else float("nan"),
         "controller_ms_p50": _finite_mean(r["controller_ms_p50"] for r in rows),
+        "estimate_rmse_m": _finite_mean(r.get("estimate_rmse_m") for r in rows),
     }
 
 

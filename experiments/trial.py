@@ -103,6 +103,16 @@ def envelope_fields(vehicle, series: dict) -> dict:
     return trial_envelope(series, period, q.speed_max_m_s, q.accel_max_m_s2)
 
 
+def estimate_rmse(series: dict) -> float:
+    """RMS distance (m) between the relative position the controller was given (``x_meas``: the
+    estimator's with tags, the measurement model's with truth) and the truth, over the trial."""
+    if "x_meas" not in series or not len(series["x_meas"]):
+        return float("nan")
+    err = np.linalg.norm(series["x_meas"][:, :3] - series["p_B_in_N"], axis=1)
+    err = err[np.isfinite(err)]
+    return float(np.sqrt(np.mean(err ** 2))) if err.size else float("nan")
+
+
 def run_job(job: TrialJob) -> dict:
     """Run the trial; return a flat row of metrics and envelope counts (+ 'uv' (N, 2) float32,
     + 'series', + 'path')."""
@@ -125,6 +135,7 @@ def run_job(job: TrialJob) -> dict:
     }
     s = result.series
     row.update(envelope_fields(vehicle, s))
+    row["estimate_rmse_m"] = estimate_rmse(s)
     if job.keep_uv and s:
         vis = s["visible"].astype(bool)
         row["uv"] = np.stack([s["u_I"][vis], s["v_I"][vis]], axis=1).astype(np.float32)
