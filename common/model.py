@@ -184,12 +184,29 @@ def target_motion_sequence(v_x0: float, a_x: np.ndarray, omega_z: np.ndarray, dt
     """Psi_0..Psi_{H-1} (H, 6) from predicted a_x, omega_z (H,), v_x propagated from v_x0 by a_x."""
     a_x = np.asarray(a_x, dtype=float)
     omega_z = np.asarray(omega_z, dtype=float)
-    v_x = v_x0 + dt * np.concatenate([[0.0], np.cumsum(a_x[:-1])])
+    v_x = ugv_speed_sequence(v_x0, a_x, dt)[:-1]
     out = np.zeros((a_x.shape[0], NP))
     out[:, 0] = a_x
     out[:, 1] = v_x * omega_z
     out[:, 5] = omega_z
     return out
+
+
+def ugv_speed_sequence(v_x0: float, a_x: np.ndarray, dt: float) -> np.ndarray:
+    """UGV forward speed v_x (m/s) at t + k dt, k = 0..H (H + 1,), from v_x0 and the predicted
+    a_x (H,) held over each step: the v_x that ``target_motion_sequence`` puts in a_N,y."""
+    a_x = np.asarray(a_x, dtype=float)
+    return float(v_x0) + dt * np.concatenate([[0.0], np.cumsum(a_x)])
+
+
+# ---------------------------------------------------------------- inertial motion of B (envelope)
+
+
+def inertial_velocity(x, psi, v_x):
+    """Velocity of B in an inertial frame, expressed in N (m/s, (3,)): the UGV's own velocity
+    [v_x, 0, 0] plus Omega_N x p_B_in_N plus the relative v_B_in_N (v_x: UGV speed, m/s)."""
+    p, v = x[IX_P], x[IX_V]
+    return ca.vertcat(v_x, 0, 0) + ca.cross(psi[IP_OMEGA], p) + v
 
 
 # ---------------------------------------------------------------- numeric functions

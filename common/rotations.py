@@ -101,3 +101,41 @@ def R_C_B(gimbal_angle: float) -> np.ndarray:
 def tilt_angle(q_N_B: np.ndarray) -> float:
     """Angle (rad) between z_B and z_N for a wxyz quaternion."""
     return float(np.arccos(np.clip(1.0 - 2.0 * (q_N_B[1] ** 2 + q_N_B[2] ** 2), -1.0, 1.0)))
+
+
+# ---------------------------------------------------------------- yaw / tilt / hemisphere helpers
+# (used by the MPC and its controllers; quaternions wxyz as everywhere in this module)
+
+
+def yaw_of_quat(q: np.ndarray) -> float:
+    """Yaw (rad, z-y-x Euler) of a wxyz quaternion q_X_Y: the heading of x_Y in X's x-y plane."""
+    w, x, y, z = (float(c) for c in q)
+    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def child_z_in_parent(q_X_Y: np.ndarray) -> np.ndarray:
+    """z_Y expressed in X (the third column of R_X_Y), (3,), for a unit wxyz quaternion."""
+    w, x, y, z = q_X_Y
+    return np.array([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)])
+
+
+def parent_z_in_child(q_X_Y: np.ndarray) -> np.ndarray:
+    """z_X expressed in Y (the third row of R_X_Y), (3,), for a unit wxyz quaternion."""
+    w, x, y, z = q_X_Y
+    return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+
+
+def align_quaternion_signs(q_seq: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """Copy of q_seq (K, 4) with each quaternion in the hemisphere of its predecessor, starting
+    from q0 (4,): q and -q are one rotation, so a quadratic cost on q - q_ref (or a linearization)
+    then sees the rotation error and not the distance between q and -q."""
+    q = np.array(q_seq, dtype=float)
+    prev = np.vstack([np.asarray(q0, dtype=float)[None, :], q[:-1]])
+    signs = np.cumprod(np.where(np.einsum("ij,ij->i", q, prev) < 0.0, -1.0, 1.0))
+    return q * signs[:, None]
+
+
+def in_hemisphere_of(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
+    """q or -q, whichever has a non-negative dot product with q_ref (both wxyz (4,))."""
+    q = np.asarray(q, dtype=float)
+    return -q if float(np.dot(q, q_ref)) < 0.0 else q.copy()

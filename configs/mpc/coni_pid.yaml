@@ -18,7 +18,6 @@ gimbal: pid
 image_cost: false
 fov_constraint: false
 depth_constraint: false
-tilt_constraint: false
 Q:
   position: [10.0, 10.0, 20.0]
   velocity: [1.0, 1.0, 2.0]
@@ -36,7 +35,7 @@ pid:
   derivative_filter_s: 0.05
 osqp:
   eps_abs: 1.0e-3
-  eps_rel: 1.0e-3
+  eps_rel: 5.0e-4
   max_iter: 200
   check_termination: 5
   warm_starting: true

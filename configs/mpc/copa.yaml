@@ -22,7 +22,6 @@ gimbal: mpc
 image_cost: true
 fov_constraint: true
 depth_constraint: true
-tilt_constraint: false
 Q:
   position: [10.0, 10.0, 20.0]
   velocity: [1.0, 1.0, 2.0]
@@ -40,11 +39,9 @@ soft:
   fov_quad: 1.0e-3
   depth_l1: 200.0
   depth_quad: 100.0
-  tilt_l1: 500.0
-  tilt_quad: 5000.0
 osqp:
   eps_abs: 1.0e-3
-  eps_rel: 1.0e-3
+  eps_rel: 5.0e-4
   max_iter: 200
   check_termination: 5
   warm_starting: true

@@ -3,7 +3,7 @@
 import numpy as np
 
 from common.model import NX
-from uav_agent.control.codegen import NW_STAGE, Linearization, cache_dir, get_linearization
+from uav_agent.control.codegen import IW_VX, IW_XC, NW_STAGE, Linearization, cache_dir, get_linearization
 
 
 def test_compiled_matches_vm_and_is_cached(params, model, tmp_path, monkeypatch):
@@ -17,7 +17,8 @@ def test_compiled_matches_vm_and_is_cached(params, model, tmp_path, monkeypatch)
     w[:, 2] += 2.0
     w[:, 6] += 1.0
     w[:, 13] += 9.81
-    w[:, NW_STAGE - NX:] = w[:, :NX]
+    w[:, IW_XC:IW_VX] = w[:, :NX]
+    w[:, IW_VX] = 4.0
     lin.inputs()[:] = w
     vm.inputs()[:] = w
     a, b = lin.evaluate().copy(), vm.evaluate()

@@ -16,7 +16,9 @@ REF = CircleReference(radius_m=1.5, rate_rad_s=0.5, height_m=2.0)
 
 
 def closed_loop(method, vehicle, params, seconds, x0=None, ugv=(0.0, 0.0, 0.0)):
-    ctl = make_controller(method, REF, vehicle)
+    # without the step budget: see conftest.py (a loaded machine must not decide the statuses)
+    cfg = load_mpc_config(method).model_copy(update={"step_budget_ms": 1000.0})
+    ctl = make_controller(method, REF, vehicle, cfg=cfg)
     plant = ActivePerceptionModel(params, 0.01)
     if x0 is None:
         x0 = np.array([0.5, -1.0, 1.5, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0.0])
@@ -73,8 +75,10 @@ def test_coni_poi_runs_with_fixed_camera(vehicle, params):
     assert all(c.gimbal_rate == 0.0 for c in cmds) and all(c.status == "ok" for c in cmds[1:])
 
 
-def test_not_visible_uses_pose_projection_and_clamps_theta(vehicle, params):
-    ctl = make_controller("copa", REF, vehicle)
+def test_not_visible_uses_pose_projection_and_clamps_theta(vehicle, params, load_untimed):
+    # untimed: this cold start (camera at its end stop, the target 1340 px outside) needs ~1400
+    # OSQP iterations; with the 6 ms budget it is answered by the hover fallback (tested apart)
+    ctl = make_controller("copa", REF, vehicle, cfg=load_untimed("copa"))
     x = consistent_image_state(np.array([0.5, 0.2, 2.0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0.0]), params)
     stale = x.copy()
     stale[IX_UI], stale[IX_VI], stale[IX_THETA] = 999.0, -999.0, 3.0
@@ -121,7 +125,7 @@ def test_ipopt_reference_matches_converged_rti(vehicle, params):
     from uav_agent.control.ipopt_reference import IpoptMPC
     from uav_agent.control.mpc import MPCSolver
 
-    cfg = load_mpc_config("copa").model_copy(update={"init_iterations": 8})
+    cfg = load_mpc_config("copa").model_copy(update={"init_iterations": 8, "step_budget_ms": 1000.0})
     cfg = cfg.model_copy(update={"osqp": cfg.osqp.model_copy(update={"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 4000})})
     s = MPCSolver(cfg, vehicle)
     ip = IpoptMPC(s)

@@ -1,4 +1,5 @@
-"""The RTI MPC: constraints, soft constraints, warm start, fallbacks, fixed sparsity, QP assembly."""
+"""The RTI MPC: hard and soft constraints, the envelope, the height floor, the time limit, statuses,
+warm start, fallbacks, fixed sparsity, QP assembly."""
 
 import math
 
@@ -7,18 +8,27 @@ import pytest
 import scipy.sparse as sp
 
 from common.config import GRAVITY_MPS2
-from common.model import IX_THETA, IX_UI, IX_VI, NX, consistent_image_state, target_in_camera_np
-from common.rotations import quat_from_axis_angle, quat_mul, quat_normalize
+from common.interfaces import Observation, UGVMotion
+from common.model import (
+    IX_THETA, IX_UI, IX_VI, NX, ActivePerceptionModel, consistent_image_state, target_in_camera_np,
+    target_motion_from_primitives, ugv_speed_sequence,
+)
+from common.reference import CircleReference
+from common.rotations import quat_from_axis_angle, quat_mul, quat_normalize, rot_z
 from uav_agent.control.bench import model_closed_loop
+from uav_agent.control.codegen import facet_normals
 from uav_agent.control.config import MPCConfig, load_mpc_config
+from uav_agent.control.controllers import make_controller
 from uav_agent.control.mpc import (
     STATUS_FALLBACK_HOVER,
     STATUS_FALLBACK_SHIFT,
     STATUS_OK,
     MPCSolver,
+    MPCStatus,
 )
 
-TOL = 2e-3  # OSQP eps_abs 1e-3 on scaled rows
+TOL = 2e-3  # inputs: OSQP's tolerance in the inputs' units (~1e-3 * unit), and they are clipped
+THETA_TOL_RAD = 1e-3  # the gimbal-angle bound in the QP's own solution, no post-processing
 
 
 def hover_ref(H, p=(1.0, 0.0, 2.0)):
@@ -42,12 +52,32 @@ def random_state(rng, params):
             return consistent_image_state(x, params)
 
 
+def world_velocity(X, w, v_ugv):
+    """B's world velocity in N's axes (K, 3) of states X (K, 13), N's yaw rates w (K,) and the UGV
+    speeds v_ugv (K,): common.model.inertial_velocity in numpy."""
+    vw = X[:, 3:6].copy()
+    vw[:, 0] += v_ugv - w * X[:, 1]
+    vw[:, 1] += w * X[:, 0]
+    return vw
+
+
+def mean_world_acceleration(X, psi, v_ugv, dt):
+    """(H, 3) B's world acceleration averaged over each step of a plan X (H+1, 13), in N's axes at
+    the step's start (N yaws by w dt over the step)."""
+    w = psi[:, 5]
+    vk = world_velocity(X[:-1], w, v_ugv[:-1])
+    vn = world_velocity(X[1:], w, v_ugv[1:])
+    return np.stack([(rot_z(w[k] * dt) @ vn[k] - vk[k]) / dt for k in range(w.size)])
+
+
 @pytest.fixture(scope="module")
 def copa(copa_cfg, vehicle):
     return MPCSolver(copa_cfg, vehicle)
 
 
-def test_hard_constraints_hold_on_random_states(copa, params):
+def test_hard_constraints_hold_in_the_qp_solution(copa, params):
+    """Inputs, gimbal angle and x0 as the QP returns them (the plan is not re-integrated): the
+    scaling makes OSQP's tolerance 1e-4 rad in the gimbal-angle rows."""
     rng = np.random.default_rng(3)
     b = copa.bounds
     H = copa.H
@@ -61,11 +91,28 @@ def test_hard_constraints_hold_on_random_states(copa, params):
         assert np.all(u[:, 0] >= b.thrust_min - TOL) and np.all(u[:, 0] <= b.thrust_max + TOL)
         assert np.all(np.abs(u[:, 1:4]) <= b.rate_max + TOL)
         assert np.all(np.abs(u[:, 4]) <= b.theta_dot_max + TOL)
-        # the angle bound holds exactly: the extracted plan re-integrates theta with rates limited
-        # to the range (OSQP alone meets the state row only to ~0.05 rad, see _project_gimbal)
-        th_tol = 1e-9
-        assert np.all(sol.x[1:, IX_THETA] >= b.theta_min - th_tol) and np.all(sol.x[1:, IX_THETA] <= b.theta_max + th_tol)
+        th = sol.x[1:, IX_THETA]
+        assert np.all(th >= b.theta_min - THETA_TOL_RAD) and np.all(th <= b.theta_max + THETA_TOL_RAD)
         assert np.allclose(sol.x[0], x0, atol=TOL * np.maximum(1.0, np.abs(x0)))
+
+
+def test_gimbal_angle_bound_is_active_and_met_to_1e3_rad(copa, params):
+    """Target almost level ahead: centring it would need the camera beyond its 83 deg end stop; the
+    QP's own plan rides the bound to 1e-3 rad (no post-processing of theta)."""
+    H = copa.H
+    b = copa.bounds
+    x0 = np.zeros(NX)
+    x0[0:3] = [-4.0, 0.0, 0.1]  # the target 4 m ahead, 0.1 m below: 88.6 deg from straight down
+    x0[6] = 1.0
+    x0[IX_THETA] = 1.35
+    x0 = consistent_image_state(x0, params)
+    copa.reset()
+    for el in (None, 0.0, 0.0, 0.0, 0.0):
+        sol = copa.solve(x0, hover_ref(H, (-4.0, 0.0, 0.1)), np.zeros((H, 6)), elapsed_s=el)
+        assert sol.status == STATUS_OK, sol.osqp_status
+    th = sol.x[1:, IX_THETA]
+    assert th.max() > b.theta_max - 0.01  # the bound is active
+    assert th.max() <= b.theta_max + THETA_TOL_RAD and th.min() >= b.theta_min - THETA_TOL_RAD
 
 
 def test_soft_fov_constraint_active_when_hard_one_is_infeasible(copa, params):
@@ -89,40 +136,186 @@ def test_soft_fov_constraint_active_when_hard_one_is_infeasible(copa, params):
     assert abs(sol.x[-1, IX_UI]) < abs(sol.x[1, IX_UI])
 
 
-def test_warm_start_reduces_osqp_iterations(vehicle):
-    cfg = load_mpc_config("copa")
+def _far_reference_plan(cfg, vehicle, params, x_ref_fn, v_ugv, iterations=6):
+    s = MPCSolver(cfg, vehicle)
+    H = s.H
+    x0 = consistent_image_state(np.array([0.0, 0.0, 2.0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0.0]), params)
+    psi = np.zeros((H, 6))
+    x_ref = x_ref_fn(H)
+    sol = s.solve(x0, x_ref, psi, ugv_speed=v_ugv)
+    for _ in range(iterations):  # SQP iterations on the same problem
+        sol = s.solve(x0, x_ref, psi, elapsed_s=0.0, ugv_speed=v_ugv)
+    assert sol.status == STATUS_OK, sol.osqp_status
+    return s, sol, psi
+
+
+def test_envelope_rows_are_active_and_bound_the_world_acceleration(load_untimed, vehicle, params):
+    """A reference 8 m away asks for far more than 3 m/s^2: with the envelope the plan's world
+    acceleration (mean over each step, N's rotation included) stays in the octagon around 3 m/s^2
+    and the vertical bound; without it the same plan accelerates far harder."""
+    cfg = load_untimed("copa")
+    a_max = vehicle.quadrotor.accel_max_m_s2
+
+    def far(H):
+        return hover_ref(H, (8.0, 0.0, 2.0))
+
+    v_ugv = np.zeros(cfg.horizon + 1)
+    s, sol, psi = _far_reference_plan(cfg, vehicle, params, far, v_ugv)
+    a = mean_world_acceleration(sol.x, psi, v_ugv, s.dt)
+    proj = a[:, :2] @ facet_normals().T  # (H, 8) the rows' values
+    jh, jv = s.soft_kinds.index("accel_h"), s.soft_kinds.index("accel_v")
+    tol = 0.02  # m/s^2: OSQP's tolerance in the rows' 3 m/s^2 unit
+    assert np.all(proj <= a_max + sol.slacks[:, jh:jh + 1] + tol)
+    assert np.all(np.abs(a[:, 2]) <= s.bounds.accel_v_max + sol.slacks[:, jv] + tol)
+    assert proj.max() > a_max - 0.05  # active: the plan uses the envelope it has
+    # exact penalty: the catch-up is mostly within the envelope (slack only where tracking pays
+    # more than the L1 weight), and the horizontal never exceeds the octagon's corner by much
+    assert np.linalg.norm(a[:, :2], axis=1).max() <= a_max / math.cos(math.pi / 8) + sol.slacks[:, jh].max() + tol
+    _, free, _ = _far_reference_plan(cfg.model_copy(update={"envelope_constraint": False}), vehicle, params, far, v_ugv,
+                                     iterations=0)
+    a_free = mean_world_acceleration(free.x, psi, v_ugv, s.dt)
+    assert np.linalg.norm(a_free[:, :2], axis=1).max() > 2.0 * a_max
+
+
+def test_envelope_rows_bound_the_world_speed(load_untimed, vehicle, params):
+    """The UGV at 10 m/s and a reference racing ahead at 6 m/s relative ask for 16 m/s in the
+    world: the plan's world speed ([v_x, 0, 0] + Omega x p + v) stays at 12 m/s."""
+    cfg = load_untimed("copa")
+    v_max = vehicle.quadrotor.speed_max_m_s
+    H = cfg.horizon
+    t = np.arange(H + 1) * cfg.dt_s
+
+    def racing(H):
+        x_ref = hover_ref(H)
+        x_ref[:, 0] = 6.0 * t
+        x_ref[:, 3] = 6.0
+        return x_ref
+
+    v_ugv = np.full(H + 1, 10.0)
+    s, sol, psi = _far_reference_plan(cfg, vehicle, params, racing, v_ugv)
+    w = np.concatenate([psi[:, 5], psi[-1:, 5]])
+    speed = np.linalg.norm(world_velocity(sol.x, w, v_ugv), axis=1)
+    j = s.soft_kinds.index("speed")
+    assert np.all(speed[1:] <= v_max + sol.slacks[:, j] + 0.05)
+    assert speed.max() > v_max - 0.1
+    _, free, _ = _far_reference_plan(cfg.model_copy(update={"envelope_constraint": False}), vehicle, params,
+                                     racing, v_ugv, iterations=0)
+    assert np.linalg.norm(world_velocity(free.x, w, v_ugv), axis=1).max() > v_max + 0.5
+
+
+def _fall_behind(cfg, vehicle, params, seconds=7.0):
+    """Pure-model closed loop (the RK4 model as plant, 100 Hz): the UAV starts 4 m behind its
+    reference, 0.7 m low and sinking at 1.5 m/s while the UGV accelerates at 3 m/s^2 and turns at
+    its grip limit. Returns (min height, max horizontal distance, final height)."""
+    ref = CircleReference(radius_m=1.0, rate_rad_s=0.5, height_m=2.0)
+    ctl = make_controller("copa", ref, vehicle, cfg=cfg)
+    plant = ActivePerceptionModel(params, 0.01)
+    x = np.zeros(NX)
+    x[0:3] = ref.sample(0.0)[0][0] + [-4.0, 0.0, -0.7]
+    x[3:6] = [-3.0, 0.0, -1.5]
+    x[6] = 1.0
+    x = consistent_image_state(x, params)
+    v_x, dt = 3.8, 0.01
+    z, d = [], []
+    for i in range(int(seconds / dt)):
+        t = i * dt
+        a_x = 3.0 if v_x < 9.5 else 0.0
+        w = -min(0.8, 3.0 / v_x)
+        cmd = ctl.step(Observation(t, x.copy(), True, (UGVMotion(t, v_x, a_x, w),)))
+        u = np.array([cmd.thrust_mps2, *cmd.omega_B, cmd.gimbal_rate])
+        x = np.asarray(plant.F(x, u, target_motion_from_primitives(v_x, a_x, w))).ravel()
+        v_x += dt * a_x
+        z.append(x[2])
+        d.append(math.hypot(x[0], x[1]))
+    return min(z), max(d), z[-1]
+
+
+def test_height_floor_holds_when_falling_behind(load_untimed, vehicle, params):
+    """Height has priority: the UAV gives up distance, not height (floor 1 m); the old limits
+    (thrust capped at g + 3 m/s^2, no height rows, no envelope) lose 1.7 m of the 1.3 m left."""
+    cfg = load_untimed("copa")
+    z_min, d_max, z_end = _fall_behind(cfg, vehicle, params)
+    assert z_min >= cfg.height_floor_m - 0.05
+    assert d_max > 3.5  # it did fall behind (and was not pulled down to catch up)
+    assert abs(z_end - 2.0) < 0.1
+    old = cfg.model_copy(update={"height_constraint": False, "envelope_constraint": False,
+                                 "thrust_max_mps2": GRAVITY_MPS2 + vehicle.quadrotor.accel_max_m_s2})
+    z_old, _, _ = _fall_behind(old, vehicle, params)
+    assert z_old < cfg.height_floor_m - 0.5
+
+
+def test_statuses_are_an_enum_with_the_string_values(copa, params):
+    assert [s.value for s in MPCStatus] == ["ok", "fallback_shift", "fallback_hover"]
+    H = copa.H
+    copa.reset()
+    x0 = consistent_image_state(np.array([1.0, 0, 2, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0.3]), params)
+    sol = copa.solve(x0, hover_ref(H), np.zeros((H, 6)))
+    assert isinstance(sol.status, MPCStatus) and sol.status is MPCStatus.OK
+    assert sol.status == "ok" and f"{sol.status}" == "ok" and {sol.status: 1} == {"ok": 1}
+
+
+def test_time_limit_is_the_budget_left_after_the_linearization(copa_cfg, vehicle, params):
+    cfg = copa_cfg.model_copy(update={"step_budget_ms": 6.0})
+    s = MPCSolver(cfg, vehicle)
+    H = s.H
+    x0 = consistent_image_state(np.array([1.0, 0, 2, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0.3]), params)
+    s.solve(x0, hover_ref(H), np.zeros((H, 6)))
+    sol = s.solve(x0, hover_ref(H), np.zeros((H, 6)), elapsed_s=0.01)
+    limit_ms = 1e3 * s.qp.time_limit_s
+    assert 0.0 < limit_ms <= cfg.step_budget_ms
+    assert limit_ms >= cfg.step_budget_ms - sol.timing_ms["linearize"] - 0.5
+
+
+def test_time_limit_stops_osqp_and_the_step_falls_back(copa_cfg, vehicle, params):
+    """A budget far below one QP: OSQP stops at its time limit (long before its iteration cap, on
+    a cold start too) and the step is answered by the fallback, not by the unfinished iterate."""
+    cfg = copa_cfg.model_copy(update={"step_budget_ms": 0.02})
+    s = MPCSolver(cfg, vehicle)
+    H = s.H
+    x0 = consistent_image_state(np.array([1.5, -1.0, 2.5, 1.0, 0, 0, 1, 0, 0, 0, 0, 0, 0.3]), params)
+    sol = s.solve(x0, hover_ref(H), np.zeros((H, 6)))  # cold: up to cold_max_iter per SQP iteration
+    assert sol.osqp_status == "run time limit reached"
+    assert sol.iterations < cfg.cold_max_iter
+    assert sol.status == STATUS_FALLBACK_HOVER  # no plan yet: hover
+    assert np.all(np.isfinite(sol.u))
+
+
+def test_warm_start_reduces_osqp_iterations(load_untimed, vehicle):
+    cfg = load_untimed("copa")
     ctl, _ = model_closed_loop("copa", 60, cfg=cfg, vehicle=vehicle)
     problems = ctl.problems[10:60]
     cold_cfg = cfg.model_copy(update={"init_iterations": 1})
     warm, cold = MPCSolver(cfg, vehicle), MPCSolver(cold_cfg, vehicle)
-    warm.solve(*problems[0][:3])
+    warm.solve(*problems[0][:3], ugv_speed=problems[0].ugv_speed)
     it_w, it_c = [], []
-    for x0, x_ref, psi, el in problems[1:]:
-        it_w.append(warm.solve(x0, x_ref, psi, elapsed_s=el).iterations)
+    for x0, x_ref, psi, el, v_ugv in problems[1:]:
+        it_w.append(warm.solve(x0, x_ref, psi, elapsed_s=el, ugv_speed=v_ugv).iterations)
         cold.reset()
-        it_c.append(cold.solve(x0, x_ref, psi).iterations)
+        it_c.append(cold.solve(x0, x_ref, psi, ugv_speed=v_ugv).iterations)
     assert np.mean(it_w) < 0.5 * np.mean(it_c), (np.mean(it_w), np.mean(it_c))
 
 
-def test_qp_failure_falls_back_to_shift_then_hover(vehicle):
-    cfg = load_mpc_config("copa").model_copy(update={"max_shift_fallbacks": 2})
+def test_qp_failure_falls_back_to_shift_then_hover(load_untimed, vehicle):
+    cfg = load_untimed("copa").model_copy(update={"max_shift_fallbacks": 2})
     s = MPCSolver(cfg, vehicle)
     ctl, _ = model_closed_loop("copa", 5, cfg=cfg, vehicle=vehicle)
-    x0, x_ref, psi, _ = ctl.problems[-1]
-    assert s.solve(x0, x_ref, psi).status == STATUS_OK
-    good = s.solve(x0, x_ref, psi, elapsed_s=0.01)
+    x0, x_ref, psi, _, v_ugv = ctl.problems[-1]
+    assert s.solve(x0, x_ref, psi, ugv_speed=v_ugv).status == STATUS_OK
+    good = s.solve(x0, x_ref, psi, elapsed_s=0.01, ugv_speed=v_ugv)
     assert good.status == STATUS_OK
-    s._osqp.update_settings(max_iter=1, eps_abs=1e-12, eps_rel=1e-12)
-    first = s.solve(x0, x_ref, psi, elapsed_s=0.1)
-    assert first.status == STATUS_FALLBACK_SHIFT
+    s.qp.set_limits(1, 1e-12, 0.0)  # OSQP cannot converge: every QP now fails
+    first = s.solve(x0, x_ref, psi, elapsed_s=0.1, ugv_speed=v_ugv)
+    assert first.status == STATUS_FALLBACK_SHIFT and first.osqp_status == "maximum iterations reached"
     assert np.allclose(first.u[0], good.u[1])  # the previous plan, one stage on
-    assert s.solve(x0, x_ref, psi, elapsed_s=0.1).status == STATUS_FALLBACK_SHIFT
-    hover = s.solve(x0, x_ref, psi, elapsed_s=0.1)
+    second = s.solve(x0, x_ref, psi, elapsed_s=0.1, ugv_speed=v_ugv)
+    assert second.status == STATUS_FALLBACK_SHIFT
+    assert np.allclose(second.u[0], good.u[2])
+    hover = s.solve(x0, x_ref, psi, elapsed_s=0.1, ugv_speed=v_ugv)
     assert hover.status == STATUS_FALLBACK_HOVER
     assert np.allclose(hover.u[0], s.hover_command(x0))
     # recovery: a working QP again gives 'ok' (cold start)
-    s._osqp.update_settings(max_iter=cfg.osqp.max_iter, eps_abs=cfg.osqp.eps_abs, eps_rel=cfg.osqp.eps_rel)
-    assert s.solve(x0, x_ref, psi).status == STATUS_OK
+    s.qp.set_limits(cfg.osqp.max_iter, cfg.osqp.eps_abs, cfg.osqp.eps_rel)
+    assert s.solve(x0, x_ref, psi, ugv_speed=v_ugv).status == STATUS_OK
 
 
 def test_non_finite_input_falls_back(copa, params):
@@ -134,6 +327,8 @@ def test_non_finite_input_falls_back(copa, params):
     bad[3] = np.nan
     sol = copa.solve(bad, hover_ref(H), np.zeros((H, 6)))
     assert sol.status == STATUS_FALLBACK_SHIFT and np.all(np.isfinite(sol.u))
+    speed = np.full(H + 1, np.inf)
+    assert copa.solve(x0, hover_ref(H), np.zeros((H, 6)), ugv_speed=speed).status == STATUS_FALLBACK_SHIFT
     copa.reset()
     sol = copa.solve(bad, hover_ref(H), np.zeros((H, 6)))
     assert sol.status == STATUS_FALLBACK_HOVER and np.all(np.isfinite(sol.u))
@@ -150,28 +345,40 @@ def test_sparsity_fixed_and_values_match_the_model_jacobians(copa, model, params
         x0 = random_state(rng, params)
         copa.reset()
         copa.solve(x0, hover_ref(H), np.zeros((H, 6)))
-        sol = copa.solve(x0, hover_ref(H), np.zeros((H, 6)), elapsed_s=0.01)
+        copa.solve(x0, hover_ref(H), np.zeros((H, 6)), elapsed_s=0.01)
     assert copa._Axs.size == nnz
     for a, b in zip(pattern[0] + pattern[1], copa.A_pattern + copa.P_pattern):
         assert np.array_equal(a, b)
     # rebuild the last QP's A (unscaled) and check the dynamics blocks of two stages
     z_lin = copa._shifted(copa._z_prev, 0, 0.1)
     z_lin[:NX] = x0
-    psi = rng.normal(0, 0.3, (H, 6))
-    assert copa._linearize(z_lin, x0, psi)
-    A = sp.csc_matrix((copa._Axs, copa._A_indices, copa._A_indptr), shape=(copa.m, copa.nz)).toarray()
+    psi = rng.normal(0, 0.3, (H, 6)) * [1, 1, 0, 0, 0, 1]  # a_N = [a_x, a_y, 0], Omega_N = [0, 0, w]
+    v_ugv = ugv_speed_sequence(2.0, psi[:, 0], copa.dt)
+    assert copa._linearize(z_lin, x0, psi, v_ugv)
+    L = copa.layout
+    A = sp.csc_matrix((copa._Axs, L.A_indices, L.A_indptr), shape=(copa.m, copa.nz)).toarray()
     A = A / copa._E[:, None] / copa._D[None, :]
     X = z_lin[copa.oX:copa.oU].reshape(H + 1, NX)
     U = z_lin[copa.oU:copa.oS].reshape(H, 5)
-    l = copa._l_step / copa._E
+    lo = copa._l_s / copa._E
     for k in (0, H - 1):
         xk = x0 if k == 0 else X[k]
         xn, Ak, Bk = (np.asarray(v) for v in model.F_jac(xk, U[k], psi[k]))
-        rows = slice(copa.r_dyn + NX * k, copa.r_dyn + NX * (k + 1))
+        rows = slice(L.r_dyn + NX * k, L.r_dyn + NX * (k + 1))
         assert np.allclose(A[rows, copa.oX + NX * k: copa.oX + NX * (k + 1)], -Ak, atol=1e-8)
         assert np.allclose(A[rows, copa.oU + 5 * k: copa.oU + 5 * (k + 1)], -Bk, atol=1e-8)
         assert np.allclose(A[rows, copa.oX + NX * (k + 1): copa.oX + NX * (k + 2)], np.eye(NX))
-        assert np.allclose(l[rows], xn.ravel() - Ak @ xk - Bk @ U[k], atol=1e-6)
+        assert np.allclose(lo[rows], xn.ravel() - Ak @ xk - Bk @ U[k], atol=1e-6)
+    # the horizontal envelope rows are the octagon's normals applied to the mean world acceleration
+    k = 3
+    rows = L.soft_rows["accel_h"][k]
+    Xp = X.copy()
+    Xp[0] = x0
+    a = mean_world_acceleration(Xp, psi, v_ugv, copa.dt)[k, :2]
+    x_k, x_n = Xp[k], Xp[k + 1]
+    val = A[rows][:, copa.oX + NX * k:copa.oX + NX * (k + 2)] @ np.concatenate([x_k, x_n])
+    affine = copa._u_s[rows] / copa._E[rows]  # bound = a_max - d
+    assert np.allclose(val + (copa.bounds.accel_h_facet - affine), facet_normals() @ a, atol=1e-6)
 
 
 def test_set_weights_changes_values_not_structure(copa_cfg, vehicle):
@@ -190,10 +397,24 @@ def test_configs_load_and_reject_unknown_fields():
     for m in ("copa", "coni", "coni-poi", "coni-pid"):
         cfg = load_mpc_config(m)
         assert cfg.method == m and cfg.horizon == 20 and cfg.dt_s == pytest.approx(0.1)
+        # the envelope and the height priority hold for every method
+        assert cfg.envelope_constraint and cfg.height_constraint
+        assert 0.0 < cfg.step_budget_ms < 1e3 * 0.01  # inside the 100 Hz control period
     with pytest.raises(ConfigError, match="Q.positon"):
         parse_config({"Q": {"positon": [1, 1, 1]}}, MPCConfig)
     with pytest.raises(ConfigError, match="fov_constraint"):
         parse_config({"gimbal": "fixed", "fov_constraint": True}, MPCConfig)
+    with pytest.raises(ConfigError, match="tilt_constraint"):  # replaced by the envelope rows
+        parse_config({"tilt_constraint": True}, MPCConfig)
+
+
+def test_thrust_box_is_the_airframes(copa, vehicle):
+    """Hard thrust bounds: the airframe's thrust-to-weight above (holding height while tilted needs
+    more than g + a_max), g - a_max below."""
+    b = copa.bounds
+    assert b.thrust_max == pytest.approx(vehicle.quadrotor.thrust_to_weight * GRAVITY_MPS2)
+    assert b.thrust_min == pytest.approx(GRAVITY_MPS2 - vehicle.quadrotor.accel_max_m_s2)
+    assert b.rate_max == vehicle.quadrotor.body_rate_max_rad_s
 
 
 def test_hover_fallback_levels_the_uav(copa):
@@ -221,30 +442,30 @@ def test_hover_fallback_levels_the_uav(copa):
     assert np.allclose(copa.hover_command(x), [GRAVITY_MPS2, 0, 0, 0, 0])
 
 
-def test_quaternion_sign_flip_of_x0_does_not_change_the_step(vehicle):
+def test_quaternion_sign_flip_of_x0_does_not_change_the_step(load_untimed, vehicle):
     """q and -q are the same attitude: a measurement that crosses the hemisphere (at a relative
     yaw near 180 deg) must give the same command and warm start as the unflipped one, instead of
     an x0 inconsistent with the whole warm-started plan (which used to stall OSQP)."""
-    cfg = load_mpc_config("copa")
+    cfg = load_untimed("copa")
     ctl, _ = model_closed_loop("copa", 30, cfg=cfg, vehicle=vehicle)
     problems = ctl.problems
     a, b = MPCSolver(cfg, vehicle), MPCSolver(cfg, vehicle)
-    for x0, x_ref, psi, el in problems[:-1]:
-        a.solve(x0, x_ref, psi, elapsed_s=el)
-        b.solve(x0, x_ref, psi, elapsed_s=el)
-    x0, x_ref, psi, el = problems[-1]
+    for x0, x_ref, psi, el, v_ugv in problems[:-1]:
+        a.solve(x0, x_ref, psi, elapsed_s=el, ugv_speed=v_ugv)
+        b.solve(x0, x_ref, psi, elapsed_s=el, ugv_speed=v_ugv)
+    x0, x_ref, psi, el, v_ugv = problems[-1]
     flipped = x0.copy()
     flipped[6:10] *= -1.0
-    sa = a.solve(x0, x_ref, psi, elapsed_s=el)
-    sb = b.solve(flipped, x_ref, psi, elapsed_s=el)
+    sa = a.solve(x0, x_ref, psi, elapsed_s=el, ugv_speed=v_ugv)
+    sb = b.solve(flipped, x_ref, psi, elapsed_s=el, ugv_speed=v_ugv)
     assert sa.status == sb.status == STATUS_OK
     assert sb.iterations == sa.iterations
     assert np.allclose(sb.u, sa.u, atol=1e-9)
 
 
-def test_solver_without_soft_constraints_builds_and_solves(vehicle, params):
-    """CoNi with no FOV/depth/tilt rows (no slack variables at all) is a valid QP."""
-    cfg = load_mpc_config("coni").model_copy(update={"tilt_constraint": False})
+def test_solver_without_soft_constraints_builds_and_solves(load_untimed, vehicle, params):
+    """CoNi with no envelope or height rows (no slack variables at all) is a valid QP."""
+    cfg = load_untimed("coni").model_copy(update={"envelope_constraint": False, "height_constraint": False})
     s = MPCSolver(cfg, vehicle)
     assert s.ns == 0
     H = s.H

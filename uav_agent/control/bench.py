@@ -2,7 +2,8 @@
 sequence of MPC problems.
 
 * ``summarize_ms(samples)`` -> {'p50', 'p99', 'mean', 'max', 'n'} in ms.
-* ``MPCController(..., record=True)`` keeps each problem (x0, x_ref, psi, elapsed) it solved;
+* ``MPCController(..., record=True)`` keeps each problem (``MPCProblem``: x0, x_ref, psi,
+  elapsed, ugv_speed) it solved;
   ``time_mpc(problems, cfg, vehicle)`` replays them through a fresh MPCSolver and
   ``time_ipopt(problems, cfg, vehicle)`` through :class:`IpoptMPC` (both warm-started the way
   they would be in the loop), so both are timed on the same states.
@@ -29,11 +30,11 @@ from common.interfaces import Observation, UGVMotion
 from common.model import ActivePerceptionModel, consistent_image_state, target_motion_from_primitives
 from common.reference import CircleReference, Reference
 from uav_agent.control.config import MPCConfig, load_mpc_config
-from uav_agent.control.controllers import MPCController
+from uav_agent.control.controllers import MPCController, MPCProblem
 from uav_agent.control.ipopt_reference import IpoptMPC
 from uav_agent.control.mpc import MPCSolver
 
-Problem = tuple[np.ndarray, np.ndarray, np.ndarray, "float | None"]
+Problem = MPCProblem
 
 
 def summarize_ms(samples: Sequence[float]) -> dict:
@@ -95,8 +96,8 @@ def time_mpc(problems: Sequence[Problem], cfg: MPCConfig, vehicle: VehicleConfig
     solver = MPCSolver(cfg, vehicle)
     t = {"total": [], "linearize": [], "qp": [], "extract": []}
     iters, counts = [], {}
-    for i, (x0, x_ref, psi, el) in enumerate(problems):
-        sol = solver.solve(x0, x_ref, psi, elapsed_s=el)
+    for i, (x0, x_ref, psi, el, v_ugv) in enumerate(problems):
+        sol = solver.solve(x0, x_ref, psi, elapsed_s=el, ugv_speed=v_ugv)
         counts[sol.status] = counts.get(sol.status, 0) + 1
         if i >= skip:
             for k in t:
@@ -111,8 +112,8 @@ def time_ipopt(problems: Sequence[Problem], cfg: MPCConfig, vehicle: VehicleConf
     """Replay problems (consecutive, so the warm start is meaningful) through IpoptMPC."""
     ip = IpoptMPC(MPCSolver(cfg, vehicle))
     times, iters, fails = [], [], 0
-    for i, (x0, x_ref, psi, el) in enumerate(problems):
-        _, _, info = ip.solve(x0, x_ref, psi, elapsed_s=el)
+    for i, (x0, x_ref, psi, el, v_ugv) in enumerate(problems):
+        _, _, info = ip.solve(x0, x_ref, psi, elapsed_s=el, ugv_speed=v_ugv)
         fails += not info["success"]
         if i >= skip:
             times.append(info["time_ms"]); iters.append(info["iter"])

@@ -6,12 +6,28 @@ H stages in one call (a CasADi ``Function.map(H)``):
     x_next_k = F(xbar_k, ubar_k, psi_k)                       (13,)
     A_k, B_k = dF/dx, dF/du at (xbar_k, ubar_k, psi_k)       (nonzeros of CasADi's pattern)
     c_k      = x_next_k - A_k xbar_k - B_k ubar_k            (13,) affine term of the dynamics
-    z_k      = ^C p_N,z (xc_k), Jz_k = d z / d x (xc_k)       depth and its gradient (nonzeros)
-    d_k      = z_k - Jz_k xc_k                                affine term of the depth
 
-``xc_k`` is the point where the depth constraint of the next state x_{k+1} is linearized
-(the caller passes xbar_{k+1}). Everything comes from ``common.model`` (rk4_step,
-target_in_camera): no second copy of the equations.
+and, for each constraint function h (m_h,) of :data:`ROW_NAMES` (the QP's linearized rows),
+its value, its Jacobians (nonzeros, triplet patterns) with respect to x_k, the next state xc_k
+and u_k, and its affine term d = h - Jx x - Jxc xc - Ju u, so h ~ Jx x_k + Jxc x_{k+1} + Ju u_k + d:
+
+    depth    ^C p_N,z (xc_k)                                      (1,)   m   (target in front)
+    accel_h  n_i . [R_z(w dt) v_W(xc_k) - v_W(x_k)]_xy / dt       (8,)   m/s^2  (envelope)
+    speed    sqrt(|v_W(xc_k)|^2 + eps_v^2)                        (1,)   m/s    (envelope)
+
+v_W(x) = [v_x, 0, 0] + Omega_N x p + v (``common.model.inertial_velocity``) is B's world velocity
+in N's axes; R_z(w dt) turns N's axes at t_{k+1} into those at t_k (N yaws by w dt over the
+step), so the bracket is B's world acceleration averaged over the step: what the dynamics produce
+over the whole interval, exactly the 0.1 s-window acceleration the experiments measure, and
+linear in the states (the linearization is exact). n_i = (cos, sin)(2 pi i / 8): the octagon's
+facet normals of the horizontal envelope (fixed facets: a tangent half-space of the norm at the
+plan's own direction left the tangent directions free, and SQP then jumped between bang-bang
+plans). The vertical component (v_z,k+1 - v_z,k)/dt needs no linearization (N is level). The UGV
+speed v_x (stage input, at t_k) is carried to t_{k+1} with psi_k's a_x, as
+``common.model.ugv_speed_sequence`` does. ``xc_k`` is the point where the rows on the next state
+are linearized (the caller passes xbar_{k+1}). The speed norm is smoothed by eps
+(:data:`NORM_SMOOTHING`) so its gradient exists at zero. Everything comes from ``common.model``
+(rk4_step, target_in_camera, inertial_velocity): no second copy of the equations.
 
 The mapped function is generated to C, compiled with gcc into a shared library cached on disk
 (``$COPA_CACHE_DIR`` or ``$XDG_CACHE_HOME/copa`` or ``~/.cache/copa``, key: SHA-256 of the
@@ -37,12 +53,20 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from common.model import NP, NU, NX, ModelParams, rk4_step, target_in_camera
+from common.model import IP_A, IP_OMEGA, NP, NU, NX, ModelParams, inertial_velocity, rk4_step, target_in_camera
 
 log = logging.getLogger(__name__)
 
 CFLAGS = ("-O3", "-fPIC", "-shared")
-NW_STAGE = NX + NU + NP + NX  # per-stage input: xbar, ubar, psi, xc
+NW_STAGE = NX + NU + NP + NX + 1  # per-stage input: xbar, ubar, psi, xc, v_x (UGV speed at t_k)
+IW_XC = NX + NU + NP  # offset of xc in a stage's input
+IW_VX = IW_XC + NX  # offset of v_x
+
+# Smoothing of the speed norm (m/s): a numerical regularization so the gradient exists at zero,
+# not a tuning parameter (it tightens the bound by ~eps^2 / (2 bound) = 4e-4 m/s).
+NORM_SMOOTHING = {"speed": 0.1}
+ACCEL_FACETS = 8  # facets of the horizontal acceleration polygon (a regular octagon)
+ROW_NAMES = ("depth", "accel_h", "speed")
 
 
 def cache_dir() -> Path:
@@ -60,6 +84,26 @@ def _nz_col(M: ca.SX) -> ca.SX:
 
 
 @dataclass(frozen=True)
+class RowLayout:
+    """One linearized row group (n rows) in a stage's output: values at ``o_val``, Jacobian
+    nonzeros w.r.t. x_k at ``o_Jx`` with triplet pattern (``Jx_rows``, ``Jx_cols``), likewise
+    w.r.t. the next state x_{k+1} (``Jxc``) and u_k (``Ju``), affine terms at ``o_d``."""
+
+    n: int
+    o_val: slice
+    o_Jx: slice
+    Jx_rows: np.ndarray
+    Jx_cols: np.ndarray
+    o_Jxc: slice
+    Jxc_rows: np.ndarray
+    Jxc_cols: np.ndarray
+    o_Ju: slice
+    Ju_rows: np.ndarray
+    Ju_cols: np.ndarray
+    o_d: slice
+
+
+@dataclass(frozen=True)
 class StageLayout:
     """Row offsets and sparsity of one stage's output column (all numpy int arrays)."""
 
@@ -67,15 +111,42 @@ class StageLayout:
     A_cols: np.ndarray
     B_rows: np.ndarray
     B_cols: np.ndarray
-    J_cols: np.ndarray
     o_xnext: slice
     o_A: slice
     o_B: slice
     o_c: slice
-    o_z: int
-    o_J: slice
-    o_d: int
+    rows: dict  # name -> RowLayout, names of ROW_NAMES
     n_out: int
+
+
+def facet_normals(n: int = ACCEL_FACETS) -> np.ndarray:
+    """(n, 2) unit normals of a regular n-gon's facets, the first along +x."""
+    a = 2.0 * np.pi * np.arange(n) / n
+    return np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+def mean_world_acceleration(x, psi, xc, vx, dt: float):
+    """B's world acceleration averaged over a step, in N's axes at t_k (3,), m/s^2: x, xc the
+    states at t_k and t_{k+1}, vx the UGV speed at t_k (see the module docstring)."""
+    w_z = psi[IP_OMEGA][2]
+    vw_k = inertial_velocity(x, psi, vx)
+    vw_next = inertial_velocity(xc, psi, vx + dt * psi[IP_A][0])
+    c_w, s_w = ca.cos(w_z * dt), ca.sin(w_z * dt)
+    Rz = ca.vertcat(ca.horzcat(c_w, -s_w, 0), ca.horzcat(s_w, c_w, 0), ca.horzcat(0, 0, 1))
+    return (Rz @ vw_next - vw_k) / dt
+
+
+def row_functions(x, psi, xc, vx, params: ModelParams, dt: float) -> dict:
+    """The rows of :data:`ROW_NAMES` as CasADi expressions of x_k, psi_k, the next state xc and
+    the UGV speed vx at t_k (SX or MX; the IPOPT reference uses the same ones)."""
+    a = mean_world_acceleration(x, psi, xc, vx, dt)
+    vw_next = inertial_velocity(xc, psi, vx + dt * psi[IP_A][0])
+    eps_v = NORM_SMOOTHING["speed"]
+    return {
+        "depth": target_in_camera(xc, params)[2],
+        "accel_h": ca.DM(facet_normals()) @ a[0:2],
+        "speed": ca.sqrt(ca.sumsqr(vw_next) + eps_v * eps_v),
+    }
 
 
 def _stage_function(params: ModelParams, dt: float) -> tuple[ca.Function, StageLayout]:
@@ -83,31 +154,37 @@ def _stage_function(params: ModelParams, dt: float) -> tuple[ca.Function, StageL
     u = ca.SX.sym("u", NU)
     psi = ca.SX.sym("psi", NP)
     xc = ca.SX.sym("xc", NX)
+    vx = ca.SX.sym("vx", 1)
     xn = rk4_step(x, u, psi, dt, params)
     A = ca.jacobian(xn, x)
     B = ca.jacobian(xn, u)
     c = xn - ca.mtimes(A, x) - ca.mtimes(B, u)
-    z = target_in_camera(xc, params)[2]
-    J = ca.jacobian(z, xc)
-    d = z - ca.mtimes(J, xc)
-    out = ca.vertcat(xn, _nz_col(A), _nz_col(B), c, z, _nz_col(J), d)
-    nA, nB, nJ = A.nnz(), B.nnz(), J.nnz()
-    Ar, Ac = A.sparsity().get_triplet()
-    Br, Bc = B.sparsity().get_triplet()
-    _, Jc = J.sparsity().get_triplet()
+    exprs = row_functions(x, psi, xc, vx, params, dt)
+    parts = [xn, _nz_col(A), _nz_col(B), c]
     o = 0
     o_xn = slice(o, o + NX); o += NX
-    o_A = slice(o, o + nA); o += nA
-    o_B = slice(o, o + nB); o += nB
+    o_A = slice(o, o + A.nnz()); o += A.nnz()
+    o_B = slice(o, o + B.nnz()); o += B.nnz()
     o_c = slice(o, o + NX); o += NX
-    o_z = o; o += 1
-    o_J = slice(o, o + nJ); o += nJ
-    o_d = o; o += 1
-    layout = StageLayout(
-        np.asarray(Ar), np.asarray(Ac), np.asarray(Br), np.asarray(Bc), np.asarray(Jc),
-        o_xn, o_A, o_B, o_c, o_z, o_J, o_d, o,
-    )
-    fun = ca.Function("copa_stage", [x, u, psi, xc], [out])
+    rows = {}
+    for name in ROW_NAMES:
+        h = exprs[name]
+        nh = h.shape[0]
+        Jx, Jxc, Ju = ca.jacobian(h, x), ca.jacobian(h, xc), ca.jacobian(h, u)
+        d = h - ca.mtimes(Jx, x) - ca.mtimes(Jxc, xc) - ca.mtimes(Ju, u)
+        trip = [tuple(np.asarray(v, dtype=np.int64) for v in J.sparsity().get_triplet()) for J in (Jx, Jxc, Ju)]
+        o_val = slice(o, o + nh); o += nh
+        o_Jx = slice(o, o + Jx.nnz()); o += Jx.nnz()
+        o_Jxc = slice(o, o + Jxc.nnz()); o += Jxc.nnz()
+        o_Ju = slice(o, o + Ju.nnz()); o += Ju.nnz()
+        o_d = slice(o, o + nh); o += nh
+        rows[name] = RowLayout(nh, o_val, o_Jx, *trip[0], o_Jxc, *trip[1], o_Ju, *trip[2], o_d)
+        parts += [h, _nz_col(Jx), _nz_col(Jxc), _nz_col(Ju), d]
+    Ar, Ac = A.sparsity().get_triplet()
+    Br, Bc = B.sparsity().get_triplet()
+    layout = StageLayout(np.asarray(Ar), np.asarray(Ac), np.asarray(Br), np.asarray(Bc),
+                         o_xn, o_A, o_B, o_c, rows, o)
+    fun = ca.Function("copa_stage", [x, u, psi, xc, vx], [ca.vertcat(*parts)])
     return fun, layout
 
 
@@ -180,7 +257,7 @@ def _compile(src: str, name: str) -> Path | None:
 class Linearization:
     """All-stage linearization. Write inputs with :meth:`inputs`, call :meth:`evaluate`.
 
-    ``inputs()`` is a (H, 37) view [xbar (13), ubar (5), psi (6), xc (13)] per stage;
+    ``inputs()`` is a (H, 38) view [xbar (13), ubar (5), psi (6), xc (13), v_x (1)] per stage;
     ``evaluate()`` returns a (H, n_out) array (rows per stage, see ``layout``), reused between
     calls. ``compiled`` says whether the gcc-compiled code runs (else the CasADi VM).
     """
@@ -192,7 +269,7 @@ class Linearization:
         mapped = stage.map(H)
         W = ca.MX.sym("w", NW_STAGE * H)
         Wr = ca.reshape(W, NW_STAGE, H)
-        o = mapped(Wr[:NX, :], Wr[NX:NX + NU, :], Wr[NX + NU:NX + NU + NP, :], Wr[NX + NU + NP:, :])
+        o = mapped(Wr[:NX, :], Wr[NX:NX + NU, :], Wr[NX + NU:IW_XC, :], Wr[IW_XC:IW_VX, :], Wr[IW_VX:, :])
         name = f"copa_lin_h{H}"
         self.function = ca.Function(name, [W], [ca.vec(o)])
         self.compiled = False
@@ -212,9 +289,9 @@ class Linearization:
         rng = np.random.default_rng(0)
         w = rng.normal(0.0, 0.3, (self.horizon, NW_STAGE))
         w[:, 6] += 1.0
-        w[:, NW_STAGE - NX + 6] += 1.0
+        w[:, IW_XC + 6] += 1.0
         w[:, 2] += 2.0
-        w[:, NW_STAGE - NX + 2] += 2.0
+        w[:, IW_XC + 2] += 2.0
         w[:, NX] += 9.81
         ref = np.asarray(self.function(w.ravel())).ravel()
         via_ext = np.asarray(ext(w.ravel())).ravel()

@@ -3,9 +3,28 @@
 The methods differ only by flags (``gimbal``, ``image_cost``, ``fov_constraint``,
 ``depth_constraint``) and weights; ``configs/mpc/<method>.yaml`` holds one file per method.
 
+What the OCP holds hard and what soft (``uav_agent/control/mpc.py`` has the rows):
+
+* hard (QP bounds, met to OSQP's tolerance in each row's own unit, see :class:`QPUnits`):
+  dynamics and x0; thrust T in [thrust_min, T/W g] (the airframe's thrust-to-weight); body rates
+  |Omega_B,i| <= body_rate_max (1 rad/s); gimbal rate and angle range. These are physical limits
+  a plan must never exceed, and they are boxes on single variables, so they are always feasible.
+* soft, exact penalty l1 * s + quad * s^2 (s >= 0 a slack per row and stage): the FOV and depth
+  rows, the height floor and height barrier, and the envelope (world speed <= speed_max, world
+  acceleration <= accel_max). Soft because each can be infeasible from the measured state (the
+  target already outside the image, a UAV already below the floor, tilted beyond the envelope, a
+  UGV that itself accelerates faster than the envelope); a hard row there would make the QP
+  infeasible and drop the controller into its fallback exactly when it is needed. The L1 term
+  makes the penalty exact (the row holds whenever it can and its L1 weight exceeds the row's
+  multiplier); the small quadratic term keeps the QP strictly convex in s and makes large
+  violations progressively dearer.
+
+Priorities follow from the L1 weights (per unit of violation and stage): height floor and
+barrier >> envelope > tracking, so a UAV that falls behind gives up distance, not height.
+
 Units: weights are on squared errors in SI units (1/m^2, s^2/m^2, ...) except the image
 states, whose weights are per px^2. Soft-constraint weights are per unit of violation (L1) and per
-squared unit (quadratic) of the constraint's own unit (px, m, or quaternion component).
+squared unit (quadratic) of the constraint's own unit (px, m, m/s or m/s^2).
 """
 
 from __future__ import annotations
@@ -64,7 +83,7 @@ class ControlWeights(StrictModel):
 
 
 class SoftWeights(StrictModel):
-    """Exact-penalty weights of the soft constraints: cost = l1 * s + quad * s^2, s >= 0.
+    """Exact-penalty weights of the soft constraints: cost = l1 * s + quad * s^2, s >= 0, per stage.
 
     The L1 term makes the penalty exact (the constraint holds whenever it can and the L1 weight
     exceeds its multiplier); the small quadratic term keeps the QP strictly convex in s.
@@ -74,15 +93,52 @@ class SoftWeights(StrictModel):
     fov_quad: float = Field(1e-3, gt=0.0, description="per px^2")
     depth_l1: float = Field(200.0, gt=0.0, description="per m below z_min")
     depth_quad: float = Field(100.0, gt=0.0, description="per m^2")
-    tilt_l1: float = Field(500.0, gt=0.0, description="per unit of |q_x|, |q_y| beyond the bound")
-    tilt_quad: float = Field(5000.0, gt=0.0, description="per unit^2")
+    floor_l1: float = Field(2000.0, gt=0.0, description="per m of height in N below height_floor_m")
+    floor_quad: float = Field(1000.0, gt=0.0, description="per m^2")
+    barrier_l1: float = Field(500.0, gt=0.0, description="per m/s^2 of vertical acceleration below "
+                              "the height barrier's bound (see MPCConfig.height_barrier_rate)")
+    barrier_quad: float = Field(50.0, gt=0.0, description="per (m/s^2)^2")
+    accel_l1: float = Field(30.0, gt=0.0, description="per m/s^2 of world acceleration beyond the "
+                            "envelope (each of its horizontal and vertical rows)")
+    accel_quad: float = Field(5.0, gt=0.0, description="per (m/s^2)^2")
+    speed_l1: float = Field(30.0, gt=0.0, description="per m/s of world speed above speed_max")
+    speed_quad: float = Field(5.0, gt=0.0, description="per (m/s)^2")
+
+
+class QPUnits(StrictModel):
+    """Characteristic magnitude of each QP variable and row, in its own unit: the fixed scaling.
+
+    A variable is divided by its unit and a row by the unit of its quantity, so the scaled QP is
+    O(1) everywhere and OSQP's absolute tolerance eps_abs means eps_abs * unit in each row's own
+    unit (gimbal angle 0.1 rad * 1e-3 = 1e-4 rad, position 1e-3 m, image f * 1e-3 ~ 0.24 px). The
+    image states use the focal lengths (normalized image coordinates), not a field here.
+    """
+
+    position_m: float = Field(1.0, gt=0.0)
+    velocity_m_s: float = Field(1.0, gt=0.0)
+    quaternion: float = Field(1.0, gt=0.0)
+    gimbal_angle_rad: float = Field(0.1, gt=0.0, description="the gimbal angle's unit (its state, "
+                                    "dynamics and bound rows): a tolerance of 1e-4 rad")
+    thrust_m_s2: float = Field(9.81, gt=0.0)
+    body_rate_rad_s: float = Field(1.0, gt=0.0)
+    gimbal_rate_rad_s: float = Field(1.0, gt=0.0)
+    depth_m: float = Field(1.0, gt=0.0)
+    height_m: float = Field(1.0, gt=0.0)
+    accel_m_s2: float = Field(3.0, gt=0.0, description="envelope and barrier rows")
+    speed_m_s: float = Field(10.0, gt=0.0)
 
 
 class OSQPSettings(StrictModel):
     """Settings passed to osqp 1.x ``setup`` (names as OSQP spells them)."""
 
-    eps_abs: float = Field(1e-3, gt=0.0)
-    eps_rel: float = Field(1e-3, gt=0.0)
+    eps_abs: float = Field(1e-3, gt=0.0, description="in the scaled QP: eps_abs * QPUnits in each row's unit")
+    eps_rel: float = Field(
+        5e-4, ge=0.0, description="relative part: a row's tolerance is (eps_abs + eps_rel * M) * its "
+        "unit, M the largest scaled row value (~15: the gimbal angle's range in its 0.1 rad unit), "
+        "so ~1e-3 rad on the gimbal angle, ~1 cm on position")
+    max_primal_residual: float = Field(
+        0.05, gt=0.0, description="an accepted QP solution's absolute primal residual (scaled QP: "
+        "units of each row's QPUnits): guards the relative tolerance against an iterate that blew up")
     eps_prim_inf: float = Field(1e-4, gt=0.0)
     eps_dual_inf: float = Field(1e-4, gt=0.0)
     max_iter: int = Field(200, ge=1)
@@ -94,9 +150,9 @@ class OSQPSettings(StrictModel):
     rho: float = Field(0.1, gt=0.0)
     sigma: float = Field(1e-6, gt=0.0)
     alpha: float = Field(1.6, gt=0.0, lt=2.0)
-    scaling: int = Field(
-        15, ge=0, description="Ruiz iterations of the MPC's fixed scaling, computed once at start-up "
-        "(OSQP itself runs with scaling=0: its own scaling is redone on every matrix update)")
+    check_dualgap: bool = Field(
+        False, description="OSQP 1.x's duality-gap test on top of the residuals (absolute in the "
+        "scaled cost: off, the residual tests are the ones with a per-row meaning)")
     verbose: bool = False
 
 
@@ -122,13 +178,31 @@ class MPCConfig(StrictModel):
     image_cost: bool = True
     fov_constraint: bool = True
     depth_constraint: bool = True
-    tilt_constraint: bool = True
+    envelope_constraint: bool = Field(
+        True, description="soft rows: world speed <= speed_max_m_s and world acceleration <= "
+        "accel_max_m_s2 of the vehicle (the paper's envelope, every method)")
+    height_constraint: bool = Field(
+        True, description="soft rows: height floor and height barrier (height has priority over "
+        "tracking)")
+
+    envelope_vertical_m_s2: float | None = Field(
+        None, gt=0.0, description="bound on the world vertical acceleration |a_z| (m/s^2); None: "
+        "the vehicle's accel_max_m_s2. Horizontal and vertical are bounded apart, as PX4 does: "
+        "holding height then never competes with horizontal tracking for one budget")
+    height_floor_m: float = Field(
+        1.0, gt=0.0, description="floor on the UAV's height in N (p_z >= floor, soft); keep it "
+        "below the reference height")
+    height_barrier_rate: float = Field(
+        1.5, gt=0.0, description="lambda (1/s) of the height barrier a_z + 2 lambda v_z + "
+        "lambda^2 (p_z - floor) >= 0 (soft): near the floor, or sinking towards it, the vertical "
+        "thrust must hold at least g")
 
     thrust_min_mps2: float | None = Field(
-        None, gt=0.0, description="None: g - accel_max of the vehicle"
+        None, gt=0.0, description="hard lower thrust bound; None: g - accel_max of the vehicle "
+        "(never less than 70 % of hover: no free fall)"
     )
     thrust_max_mps2: float | None = Field(
-        None, gt=0.0, description="None: min(g + accel_max, thrust_max of the vehicle)"
+        None, gt=0.0, description="hard upper thrust bound; None: the airframe's thrust_to_weight * g"
     )
     fixed_gimbal_angle_deg: float = Field(0.0, description="camera angle when gimbal == 'fixed'")
     yaw_reference: Literal["none", "face_target"] = Field(
@@ -141,8 +215,17 @@ class MPCConfig(StrictModel):
     R: ControlWeights = ControlWeights()
     terminal_scale: float = Field(5.0, ge=0.0, description="Q_final = terminal_scale * Q")
     soft: SoftWeights = SoftWeights()
+    units: QPUnits = QPUnits()
     osqp: OSQPSettings = OSQPSettings()
     pid: PIDGains = PIDGains()
+
+    step_budget_ms: float = Field(
+        6.0, gt=0.0, le=1000.0, description="wall-clock budget of one MPC step (ms): OSQP's time "
+        "limit is what is left of it after the linearization, so a step never overruns the control "
+        "period (10 ms at 100 Hz; the rest is for the predictor, estimator and messaging)")
+    ugv_speed_extrapolation_s: float = Field(
+        0.1, ge=0.0, description="UGV speed for the envelope rows: the latest v_x carried forward by "
+        "a_x * age, age capped at this (s; as the predictors do)")
 
     init_iterations: int = Field(3, ge=1, description="SQP iterations on a cold start")
     cold_max_iter: int = Field(4000, ge=1, description="osqp max_iter on a cold start")

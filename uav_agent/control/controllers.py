@@ -19,10 +19,14 @@ import math
 
 import numpy as np
 
+from collections.abc import Sequence
+from typing import NamedTuple
+
 from common.config import VehicleConfig, load_vehicle
-from common.interfaces import Command, Observation
-from common.model import IX_Q, IX_THETA, IX_UI, IX_VI, NX, consistent_image_state
+from common.interfaces import Command, Observation, UGVMotion
+from common.model import IX_Q, IX_THETA, IX_UI, IX_VI, NX, consistent_image_state, ugv_speed_sequence
 from common.reference import Reference
+from common.rotations import yaw_of_quat
 from uav_agent.control.config import MPCConfig, PIDGains, load_mpc_config
 from uav_agent.control.mpc import MPCSolution, MPCSolver
 from uav_agent.prediction.base import TargetMotionPredictor
@@ -30,11 +34,33 @@ from uav_agent.prediction.zoh import ZOHPredictor
 
 METHODS = ("copa", "coni", "coni-poi", "coni-pid")
 
+yaw_of = yaw_of_quat  # kept name (common.rotations.yaw_of_quat)
 
-def yaw_of(q: np.ndarray) -> float:
-    """Yaw (rad) of a wxyz quaternion (z-y-x Euler)."""
-    w, x, y, z = q
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+class MPCProblem(NamedTuple):
+    """One MPC call's inputs, as ``MPCSolver.solve`` takes them (kept with ``record=True``)."""
+
+    x0: np.ndarray
+    x_ref: np.ndarray
+    psi: np.ndarray
+    elapsed_s: float | None
+    ugv_speed: np.ndarray
+
+
+def ugv_speed_horizon(history: Sequence[UGVMotion], t_s: float, psi: np.ndarray, dt_s: float,
+                      max_extrapolation_s: float, speed_max_m_s: float) -> np.ndarray:
+    """UGV speed v_x (m/s) at t_s + k dt, k = 0..H (H + 1,), for the envelope's world-speed rows:
+    the latest sample's v_x carried to t_s by its a_x (age capped at max_extrapolation_s, as the
+    predictors do), propagated with the predicted a_x of psi (H, 6) as
+    ``common.model.target_motion_sequence`` does, and clipped to the UGV's own envelope
+    +-speed_max_m_s (a ZOH forecast carries a_x on past it; the speed rows would then bind on a
+    UGV speed that cannot happen and the plan would give up on the UGV). No history: at rest."""
+    if len(history) == 0:
+        return np.zeros(psi.shape[0] + 1)
+    last = history[-1]
+    age = min(max(float(t_s) - last.stamp_s, 0.0), max_extrapolation_s)
+    v = ugv_speed_sequence(last.v_x + last.a_x * age, psi[:, 0], dt_s)
+    return np.clip(v, -speed_max_m_s, speed_max_m_s)
 
 
 def face_target_yaw(p_B_in_N_xy: np.ndarray, yaw0: float, min_distance_m: float) -> np.ndarray:
@@ -105,7 +131,7 @@ class MPCController:
 
     cfg: method config; vehicle: robots; reference: relative trajectory of B in N;
     predictor: target-motion predictor (default ZOH with the MPC's horizon and dt).
-    ``record=True`` keeps every MPC problem (x0, x_ref, psi, elapsed) in ``self.problems`` so the
+    ``record=True`` keeps every MPC problem (:class:`MPCProblem`) in ``self.problems`` so the
     benchmark can replay the same sequence through another solver (IPOPT).
     """
 
@@ -130,7 +156,7 @@ class MPCController:
         self._x_ref = np.zeros((H + 1, NX))
         self._x_ref[:, IX_Q.start] = 1.0  # level attitude; image centre 0; theta 0
         self.record = record
-        self.problems: list[tuple[np.ndarray, np.ndarray, np.ndarray, float | None]] = []
+        self.problems: list[MPCProblem] = []
         self.last_solution: MPCSolution | None = None
         self._t_last: float | None = None
 
@@ -170,7 +196,7 @@ class MPCController:
         x_ref[:, 0:3] = p
         x_ref[:, 3:6] = v
         if self.cfg.yaw_reference == "face_target":
-            yaw0 = 0.0 if q_N_B is None else yaw_of(q_N_B)
+            yaw0 = 0.0 if q_N_B is None else yaw_of_quat(q_N_B)
             yaw = face_target_yaw(p[:, :2], yaw0, self.cfg.yaw_reference_min_distance_m)
             x_ref[:, IX_Q.start] = np.cos(yaw / 2.0)
             x_ref[:, IX_Q.start + 3] = np.sin(yaw / 2.0)
@@ -180,10 +206,12 @@ class MPCController:
         x0 = self.build_x0(obs)
         x_ref = self.reference_horizon(obs.t_s, x0[IX_Q])
         psi = self.predictor.predict(obs.ugv_history, obs.t_s)
+        v_ugv = ugv_speed_horizon(obs.ugv_history, obs.t_s, psi, self.cfg.dt_s, self.cfg.ugv_speed_extrapolation_s,
+                                  self.vehicle.ugv.speed_max_m_s)
         elapsed = None if self._t_last is None else obs.t_s - self._t_last
         if self.record:
-            self.problems.append((x0.copy(), x_ref, psi.copy(), elapsed))
-        sol = self.solver.solve(x0, x_ref, psi, elapsed_s=elapsed)
+            self.problems.append(MPCProblem(x0.copy(), x_ref, psi.copy(), elapsed, v_ugv.copy()))
+        sol = self.solver.solve(x0, x_ref, psi, elapsed_s=elapsed, ugv_speed=v_ugv)
         self.last_solution = sol
         u0 = sol.u[0]
         if self.cfg.gimbal == "mpc":
@@ -197,7 +225,7 @@ class MPCController:
         info = {
             "timing_ms": sol.timing_ms,
             "osqp_iter": sol.iterations,
-            "osqp_status": sol.osqp_status,
+            "osqp_status": sol.osqp_status,  # OSQP's own status string
             "slack_max": sol.slack_max,
         }
         return Command(

@@ -2,8 +2,8 @@
 
 Same cost (Q, R, Q_final, uref = hover), same hard bounds, same soft constraints and penalties
 as :class:`uav_agent.control.mpc.MPCSolver` -- taken from an MPCSolver instance so the two cannot
-drift apart -- but the dynamics and the depth constraint are the exact nonlinear ones (RK4 from
-``common.model``), solved to convergence by IPOPT each call, warm-started from its previous
+drift apart -- but the dynamics and the nonlinear rows (depth, height barrier, envelope) are the exact
+ones (RK4 of ``common.model``, ``codegen.row_functions``), solved to convergence by IPOPT each call, warm-started from its previous
 solution (primal and constraint multipliers, shifted by one stage). This is what a Python user
 would otherwise write; ``bench.py`` times both on the same problem sequence.
 """
@@ -15,19 +15,21 @@ import time
 import casadi as ca
 import numpy as np
 
-from common.model import IX_THETA, IX_UI, IX_VI, NP, NU, NX, ActivePerceptionModel
-from uav_agent.control.mpc import IX_QX, IX_QY, MPCSolver
+from common.model import IX_P, IX_THETA, IX_UI, IX_V, IX_VI, NP, NU, NX, ActivePerceptionModel
+from uav_agent.control.codegen import row_functions
+from uav_agent.control.mpc import MPCSolver
 
 
 class IpoptMPC:
-    """``solve(x0, x_ref, psi) -> (u (H, 5), x (H+1, 13), info)`` with info {'status', 'iter',
-    'time_ms', 'success'}."""
+    """``solve(x0, x_ref, psi, elapsed_s, ugv_speed) -> (u (H, 5), x (H+1, 13), info)`` with info
+    {'status', 'iter', 'time_ms', 'success'}."""
 
     def __init__(self, solver: MPCSolver, ipopt_options: dict | None = None):
         self.H = H = solver.H
         self.dt = solver.dt
         b = solver.bounds
-        model = ActivePerceptionModel(solver.params, solver.dt)
+        params = solver.params
+        model = ActivePerceptionModel(params, solver.dt)
         opti = ca.Opti()
         X = opti.variable(NX, H + 1)
         U = opti.variable(NU, H)
@@ -36,8 +38,10 @@ class IpoptMPC:
         x0 = opti.parameter(NX)
         xref = opti.parameter(NX, H + 1)
         psi = opti.parameter(NP, H)
-        Qall = solver._Qdiag_all  # (H+1, 13), Q_final in the last row
-        Rd = solver._Rd
+        v_ugv = opti.parameter(1, H + 1)
+        w = solver.weights
+        Qall = w.Q_all  # (H+1, 13), Q_final in the last row
+        Rd = w.R
         uref = solver.u_hover
         cost = 0
         for k in range(H + 1):
@@ -47,8 +51,8 @@ class IpoptMPC:
             du = U[:, k] - ca.DM(uref)
             cost += ca.dot(ca.DM(Rd) * du, du)
         if ns:
-            l1 = ca.DM(solver._slack_l1)
-            sq = ca.DM(solver._slack_q)
+            l1 = ca.DM(w.slack_l1)
+            sq = ca.DM(w.slack_quad)
             for k in range(H):
                 cost += ca.dot(l1, S[:, k]) + ca.dot(sq * S[:, k], S[:, k])
         opti.minimize(cost)
@@ -69,17 +73,35 @@ class IpoptMPC:
             opti.subject_to(opti.bounded(b.theta_min, X[IX_THETA, 1:], b.theta_max))
         else:
             opti.subject_to(X[IX_THETA, 1:] == b.theta_min)
+        lam = b.barrier_rate
+        dt = solver.dt
+        pz, vz = IX_P.start + 2, IX_V.start + 2
         for j, kind in enumerate(solver.soft_kinds):
-            s = S[j, :]
-            xs = X[:, 1:]
-            if kind == "depth":
-                z = ca.horzcat(*[model.p_C_N(X[:, k + 1])[2] for k in range(H)])
-                opti.subject_to(z + s >= b.z_min)
-            else:
-                ix, bound = {"u": (IX_UI, b.u_max), "v": (IX_VI, b.v_max),
-                             "qx": (IX_QX, b.tilt_q_max), "qy": (IX_QY, b.tilt_q_max)}[kind]
-                opti.subject_to(xs[ix, :] - s <= bound)
-                opti.subject_to(xs[ix, :] + s >= -bound)
+            for k in range(H):
+                s = S[j, k]
+                xk, xn = X[:, k], X[:, k + 1]
+                rows = row_functions(xk, psi[:, k], xn, v_ugv[0, k], params, dt)
+                if kind in ("u", "v"):
+                    ix, bound = (IX_UI, b.u_max) if kind == "u" else (IX_VI, b.v_max)
+                    opti.subject_to(xn[ix] - s <= bound)
+                    opti.subject_to(xn[ix] + s >= -bound)
+                elif kind == "depth":
+                    opti.subject_to(rows["depth"] + s >= b.z_min)
+                elif kind == "floor":
+                    opti.subject_to(xn[pz] + s >= b.height_floor)
+                elif kind == "barrier":
+                    a_z = (xn[vz] - xk[vz]) / dt
+                    opti.subject_to(a_z + 2 * lam * xk[vz] + lam * lam * (xk[pz] - b.height_floor) + s >= 0)
+                elif kind == "accel_h":
+                    opti.subject_to(rows["accel_h"] - s <= b.accel_h_facet)
+                elif kind == "accel_v":
+                    a_z = (xn[vz] - xk[vz]) / dt
+                    opti.subject_to(a_z - s <= b.accel_v_max)
+                    opti.subject_to(a_z + s >= -b.accel_v_max)
+                elif kind == "speed":
+                    opti.subject_to(rows["speed"] - s <= b.speed_max)
+                else:
+                    raise AssertionError(f"soft kind {kind!r} has no IPOPT counterpart")
         if ns:
             opti.subject_to(ca.vec(S) >= 0)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -89,22 +111,25 @@ class IpoptMPC:
             opts.update(ipopt_options)
         opti.solver("ipopt", opts)
         self.opti, self.X, self.U, self.S = opti, X, U, S
-        self.p_x0, self.p_xref, self.p_psi = x0, xref, psi
+        self.p_x0, self.p_xref, self.p_psi, self.p_v_ugv = x0, xref, psi, v_ugv
         self._prev = None
         self._solver = solver
 
     def reset(self) -> None:
         self._prev = None
 
-    def solve(self, x0: np.ndarray, x_ref: np.ndarray, psi: np.ndarray, elapsed_s: float | None = None):
-        """x0 (13,), x_ref (H+1, 13), psi (H, 6); elapsed_s since the previous call (default dt):
-        the warm start is the previous solution shifted by round(elapsed_s / dt) stages."""
+    def solve(self, x0: np.ndarray, x_ref: np.ndarray, psi: np.ndarray, elapsed_s: float | None = None,
+              ugv_speed: np.ndarray | None = None):
+        """x0 (13,), x_ref (H+1, 13), psi (H, 6), ugv_speed (H+1,) m/s (None: 0) as
+        ``MPCSolver.solve``; elapsed_s since the previous call (default dt): the warm start is the
+        previous solution shifted by round(elapsed_s / dt) stages."""
         H = self.H
         j = 1 if elapsed_s is None else int(round(max(elapsed_s, 0.0) / self.dt))
         opti = self.opti
         opti.set_value(self.p_x0, x0)
         opti.set_value(self.p_xref, np.asarray(x_ref).T)
         opti.set_value(self.p_psi, np.asarray(psi).T)
+        opti.set_value(self.p_v_ugv, np.zeros((1, H + 1)) if ugv_speed is None else np.asarray(ugv_speed)[None, :])
         if self._prev is None:
             Xg = np.tile(np.asarray(x0)[:, None], (1, H + 1))
             Ug = np.tile(self._solver.u_hover[:, None], (1, H))
