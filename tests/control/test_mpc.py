@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from common.config import GRAVITY_MPS2
 from common.interfaces import Observation, UGVMotion
 from common.model import (
-    IX_THETA, IX_UI, IX_VI, NX, ActivePerceptionModel, consistent_image_state, target_in_camera_np,
+    IX_THETA, IX_UI, NX, ActivePerceptionModel, consistent_image_state, target_in_camera_np,
     target_motion_from_primitives, ugv_speed_sequence,
 )
 from common.reference import CircleReference
@@ -116,15 +116,16 @@ def test_gimbal_angle_bound_is_active_and_met_to_1e3_rad(copa, params):
 
 
 def test_soft_fov_constraint_active_when_hard_one_is_infeasible(copa, params):
-    # target far outside the image at x0: |u_I| <= 320 px cannot hold at step 1
+    # target outside the image at x0, to the side (the pitch gimbal cannot help): |u_I| <= 320 px
+    # would need ~0.3 rad of roll in the first 0.1 s, the body rate limit allows 0.1 rad
     x0 = np.zeros(NX)
-    x0[0:3] = [0.0, 3.0, 0.5]  # 3 m to the side, 0.5 m up: u_I ~ fx * 3 / 0.5 ~ 1600 px
+    x0[0:3] = [0.0, 4.0, 1.5]  # 4 m to the side, 1.5 m up: u_I ~ fx * 4 / 1.5 ~ 640 px
     x0[6] = 1.0
     x0 = consistent_image_state(x0, params)
-    assert abs(x0[IX_UI]) > 1500
+    assert abs(x0[IX_UI]) > 600
     H = copa.H
     copa.reset()
-    sol = copa.solve(x0, hover_ref(H, (0.0, 3.0, 0.5)), np.zeros((H, 6)))
+    sol = copa.solve(x0, hover_ref(H, (0.0, 4.0, 1.5)), np.zeros((H, 6)))
     assert sol.status == STATUS_OK, sol.osqp_status
     j = copa.soft_kinds.index("u")
     # the hard bound is violated at stage 1 and the stage-1 slack absorbs it (px)
@@ -133,7 +134,7 @@ def test_soft_fov_constraint_active_when_hard_one_is_infeasible(copa, params):
     # the slack is exact: planned |u_I| minus its slack stays within the bound
     assert np.all(np.abs(sol.x[1:, IX_UI]) - sol.slacks[:, j] <= 1.01 * copa.bounds.u_max)
     # and the violation shrinks along the horizon (the plan brings the target back)
-    assert abs(sol.x[-1, IX_UI]) < abs(sol.x[1, IX_UI])
+    assert abs(sol.x[-1, IX_UI]) < copa.bounds.u_max < abs(sol.x[1, IX_UI])
 
 
 def _far_reference_plan(cfg, vehicle, params, x_ref_fn, v_ugv, iterations=6):
@@ -262,8 +263,9 @@ def test_time_limit_is_the_budget_left_after_the_linearization(copa_cfg, vehicle
     s.solve(x0, hover_ref(H), np.zeros((H, 6)))
     sol = s.solve(x0, hover_ref(H), np.zeros((H, 6)), elapsed_s=0.01)
     limit_ms = 1e3 * s.qp.time_limit_s
-    assert 0.0 < limit_ms <= cfg.step_budget_ms
-    assert limit_ms >= cfg.step_budget_ms - sol.timing_ms["linearize"] - 0.5
+    # what the step had used before its QP lies between the linearization and the whole step
+    assert cfg.step_budget_ms - sol.timing_ms["total"] <= limit_ms <= cfg.step_budget_ms - sol.timing_ms["linearize"] + 0.05
+    assert 0.0 < limit_ms < cfg.step_budget_ms
 
 
 def test_time_limit_stops_osqp_and_the_step_falls_back(copa_cfg, vehicle, params):
@@ -359,7 +361,7 @@ def test_sparsity_fixed_and_values_match_the_model_jacobians(copa, model, params
     A = sp.csc_matrix((copa._Axs, L.A_indices, L.A_indptr), shape=(copa.m, copa.nz)).toarray()
     A = A / copa._E[:, None] / copa._D[None, :]
     X = z_lin[copa.oX:copa.oU].reshape(H + 1, NX)
-    U = z_lin[copa.oU:copa.oS].reshape(H, 5)
+    U = z_lin[copa.oU:copa.oW].reshape(H, 5)
     lo = copa._l_s / copa._E
     for k in (0, H - 1):
         xk = x0 if k == 0 else X[k]
@@ -369,16 +371,19 @@ def test_sparsity_fixed_and_values_match_the_model_jacobians(copa, model, params
         assert np.allclose(A[rows, copa.oU + 5 * k: copa.oU + 5 * (k + 1)], -Bk, atol=1e-8)
         assert np.allclose(A[rows, copa.oX + NX * (k + 1): copa.oX + NX * (k + 2)], np.eye(NX))
         assert np.allclose(lo[rows], xn.ravel() - Ak @ xk - Bk @ U[k], atol=1e-6)
-    # the horizontal envelope rows are the octagon's normals applied to the mean world acceleration
+    # the auxiliary acceleration rows: W_k = B's world acceleration averaged over step k (linear
+    # in the states, so the linearization is exact)
     k = 3
-    rows = L.soft_rows["accel_h"][k]
+    rows = L.r_acc + 2 * k + np.arange(2)
     Xp = X.copy()
     Xp[0] = x0
-    a = mean_world_acceleration(Xp, psi, v_ugv, copa.dt)[k, :2]
-    x_k, x_n = Xp[k], Xp[k + 1]
-    val = A[rows][:, copa.oX + NX * k:copa.oX + NX * (k + 2)] @ np.concatenate([x_k, x_n])
-    affine = copa._u_s[rows] / copa._E[rows]  # bound = a_max - d
-    assert np.allclose(val + (copa.bounds.accel_h_facet - affine), facet_normals() @ a, atol=1e-6)
+    a = mean_world_acceleration(Xp, psi, v_ugv, copa.dt)[k]
+    assert np.allclose(A[rows][:, copa.oW + 2 * k:copa.oW + 2 * (k + 1)], np.eye(2))
+    lin_part = -A[rows][:, copa.oX + NX * k:copa.oX + NX * (k + 2)] @ np.concatenate([Xp[k], Xp[k + 1]])
+    assert np.allclose(lin_part + lo[rows], a[:2], atol=1e-6)
+    # the octagon's rows act on W_k with the facet normals
+    rows_h = L.soft_rows["accel_h"][k]
+    assert np.allclose(A[rows_h][:, copa.oW + 2 * k:copa.oW + 2 * k + 2], facet_normals(), atol=1e-12)
 
 
 def test_set_weights_changes_values_not_structure(copa_cfg, vehicle):

@@ -11,18 +11,18 @@ and, for each constraint function h (m_h,) of :data:`ROW_NAMES` (the QP's linear
 its value, its Jacobians (nonzeros, triplet patterns) with respect to x_k, the next state xc_k
 and u_k, and its affine term d = h - Jx x - Jxc xc - Ju u, so h ~ Jx x_k + Jxc x_{k+1} + Ju u_k + d:
 
-    depth    ^C p_N,z (xc_k)                                      (1,)   m   (target in front)
-    accel_h  n_i . [R_z(w dt) v_W(xc_k) - v_W(x_k)]_xy / dt       (8,)   m/s^2  (envelope)
+    depth    ^C p_N,z (xc_k)                                      (1,)   m      (target in front)
+    accel    [R_z(w dt) v_W(xc_k) - v_W(x_k)] / dt                (3,)   m/s^2  (envelope)
     speed    sqrt(|v_W(xc_k)|^2 + eps_v^2)                        (1,)   m/s    (envelope)
 
 v_W(x) = [v_x, 0, 0] + Omega_N x p + v (``common.model.inertial_velocity``) is B's world velocity
 in N's axes; R_z(w dt) turns N's axes at t_{k+1} into those at t_k (N yaws by w dt over the
 step), so the bracket is B's world acceleration averaged over the step: what the dynamics produce
 over the whole interval, exactly the 0.1 s-window acceleration the experiments measure, and
-linear in the states (the linearization is exact). n_i = (cos, sin)(2 pi i / 8): the octagon's
-facet normals of the horizontal envelope (fixed facets: a tangent half-space of the norm at the
-plan's own direction left the tangent directions free, and SQP then jumped between bang-bang
-plans). The vertical component (v_z,k+1 - v_z,k)/dt needs no linearization (N is level). The UGV
+linear in the states (the linearization is exact); the QP bounds it through auxiliary variables
+(``qp_layout``). ``facet_normals`` are the octagon's facet normals of the horizontal envelope
+(fixed facets: a tangent half-space of the norm at the plan's own direction left the tangent
+directions free, and SQP then jumped between bang-bang plans). The UGV
 speed v_x (stage input, at t_k) is carried to t_{k+1} with psi_k's a_x, as
 ``common.model.ugv_speed_sequence`` does. ``xc_k`` is the point where the rows on the next state
 are linearized (the caller passes xbar_{k+1}). The speed norm is smoothed by eps
@@ -66,7 +66,7 @@ IW_VX = IW_XC + NX  # offset of v_x
 # not a tuning parameter (it tightens the bound by ~eps^2 / (2 bound) = 4e-4 m/s).
 NORM_SMOOTHING = {"speed": 0.1}
 ACCEL_FACETS = 8  # facets of the horizontal acceleration polygon (a regular octagon)
-ROW_NAMES = ("depth", "accel_h", "speed")
+ROW_NAMES = ("depth", "accel", "speed")
 
 
 def cache_dir() -> Path:
@@ -144,7 +144,7 @@ def row_functions(x, psi, xc, vx, params: ModelParams, dt: float) -> dict:
     eps_v = NORM_SMOOTHING["speed"]
     return {
         "depth": target_in_camera(xc, params)[2],
-        "accel_h": ca.DM(facet_normals()) @ a[0:2],
+        "accel": a,
         "speed": ca.sqrt(ca.sumsqr(vw_next) + eps_v * eps_v),
     }
 

@@ -11,16 +11,19 @@ coni       fixed 0  no         no             body-fixed camera, image states de
 coni-poi   fixed 0  yes (POI)  no             PAMPC point-of-interest cost on u_I, v_I
 coni-pid   pid      no         no             CoNi + visual-servo PID on the gimbal (v_I)
 ========== ======== ========== ============== ==========================================
+
+Every method has the height floor and barrier and the envelope (``uav_agent/control/config.py``).
+Each ``Command`` carries ``status`` (:class:`~uav_agent.control.status.MPCStatus`) and ``info``
+{'timing_ms', 'osqp_iter', 'osqp_status' (OSQP's string), 'slack_max'}.
 """
 
 from __future__ import annotations
 
 import math
-
-import numpy as np
-
 from collections.abc import Sequence
 from typing import NamedTuple
+
+import numpy as np
 
 from common.config import VehicleConfig, load_vehicle
 from common.interfaces import Command, Observation, UGVMotion
@@ -130,7 +133,9 @@ class MPCController:
     """The MPC (plus, for CoNi-PID, the gimbal PID) as a ``Controller``.
 
     cfg: method config; vehicle: robots; reference: relative trajectory of B in N;
-    predictor: target-motion predictor (default ZOH with the MPC's horizon and dt).
+    predictor: target-motion predictor (default ZOH with the MPC's horizon and dt); the UGV's
+    speed over the horizon (for the envelope's world speed) follows from the latest sample and
+    the predicted a_x (:func:`ugv_speed_horizon`).
     ``record=True`` keeps every MPC problem (:class:`MPCProblem`) in ``self.problems`` so the
     benchmark can replay the same sequence through another solver (IPOPT).
     """

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from common.model import IX_P, IX_THETA, IX_UI, IX_V, IX_VI, NP, NU, NX, ActivePerceptionModel
-from uav_agent.control.codegen import row_functions
+from uav_agent.control.codegen import facet_normals, row_functions
 from uav_agent.control.mpc import MPCSolver
 
 
@@ -93,11 +93,10 @@ class IpoptMPC:
                     a_z = (xn[vz] - xk[vz]) / dt
                     opti.subject_to(a_z + 2 * lam * xk[vz] + lam * lam * (xk[pz] - b.height_floor) + s >= 0)
                 elif kind == "accel_h":
-                    opti.subject_to(rows["accel_h"] - s <= b.accel_h_facet)
+                    opti.subject_to(ca.DM(facet_normals()) @ rows["accel"][0:2] - s <= b.accel_h_facet)
                 elif kind == "accel_v":
-                    a_z = (xn[vz] - xk[vz]) / dt
-                    opti.subject_to(a_z - s <= b.accel_v_max)
-                    opti.subject_to(a_z + s >= -b.accel_v_max)
+                    opti.subject_to(rows["accel"][2] - s <= b.accel_v_max)
+                    opti.subject_to(rows["accel"][2] + s >= -b.accel_v_max)
                 elif kind == "speed":
                     opti.subject_to(rows["speed"] - s <= b.speed_max)
                 else:

@@ -127,9 +127,10 @@ class MPCSolver:
             warnings.warn("MPC runs without compiled linearization", RuntimeWarning)
         self.u_hover = U_HOVER.copy()
         self.layout = L = build_layout(H, self.lin.layout, self.bounds, cfg, self.params.fx_px, self.params.fy_px)
-        self.oX, self.oU, self.oS, self.nz, self.m, self.ns = L.oX, L.oU, L.oS, L.nz, L.m, L.ns
+        self.oX, self.oU, self.oW, self.oS = L.oX, L.oU, L.oW, L.oS
+        self.nz, self.m, self.ns = L.nz, L.m, L.ns
         self.soft_kinds = L.soft_kinds
-        self.weights = cost_weights(cfg, L.soft)
+        self.weights = cost_weights(cfg, L.soft, (L.oS - L.oW) // H)
         self.scaling = unit_scaling(L, self.weights.P_diag(), self.weights.slack_l1)
         self._prepare_scaled()
         self.qp = OSQPQP(cfg.osqp, self._P_diag_s(), self._qs, L.A_indices, L.A_indptr, self._Axs,
@@ -149,9 +150,13 @@ class MPCSolver:
         self._lin_entries = [(e.dest, e.src, e.sign * S.DE[e.dest]) for e in L.lin_entries]
         self._l_s = np.where(np.isfinite(L.l), L.l * S.E, -OSQP_INFTY)
         self._u_s = np.where(np.isfinite(L.u), L.u * S.E, OSQP_INFTY)
-        self._lin_bounds = [(self._l_s if b.side == "l" else self._u_s, b.rows,
-                             np.clip(b.base * S.E[b.rows], -OSQP_INFTY, OSQP_INFTY), b.src, S.E[b.rows])
-                            for b in L.lin_bounds]
+        # (targets, rows, scaled base, src, scaled sign): bound = base + sign * out[:, src]
+        self._lin_bounds = []
+        for b in L.lin_bounds:
+            targets = {"l": (self._l_s,), "u": (self._u_s,), "both": (self._l_s, self._u_s)}[b.side]
+            if not np.isfinite(b.base).all():
+                raise AssertionError("a linearized row needs a finite bound")
+            self._lin_bounds.append((targets, b.rows, b.base * S.E[b.rows], b.src, b.sign * S.E[b.rows]))
         self._E_x0 = S.E[L.r_x0:L.r_x0 + NX]
         self._E_dyn = S.E[L.r_dyn:L.r_dyn + NX * self.H].reshape(self.H, NX)
         self._y_to_s = S.dual_to_scaled()
@@ -195,7 +200,7 @@ class MPCSolver:
             raise ValueError("set_weights cannot change the QP structure; build a new MPCSolver")
         self.cfg = cfg
         self.layout.soft[:] = soft_specs(cfg, self.params.fx_px, self.params.fy_px)
-        self.weights = cost_weights(cfg, self.layout.soft)
+        self.weights = cost_weights(cfg, self.layout.soft, self.weights.n_aux)
         self._set_q_scaled()
         self.qp.update_P(self._P_diag_s())
 
@@ -225,7 +230,7 @@ class MPCSolver:
         linearized image states are meaningless; 8 of 40 random cold starts then failed.)"""
         H = self.H
         z = np.zeros(self.nz)
-        z[self.oU:self.oS] = np.tile(self.u_hover, H)
+        z[self.oU:self.oW] = np.tile(self.u_hover, H)
         X = np.tile(np.where(np.isfinite(x0), x0, 0.0), (H + 1, 1))
         if not self.uses_image_states:
             X[:, IX_UI] = X[:, IX_VI] = 0.0
@@ -335,7 +340,7 @@ class MPCSolver:
             self.fallback.on_success()
             X = z[self.oX:self.oU].reshape(H + 1, NX)
             # the input box is hard: remove OSQP's eps-level excess (ADMM is only eps-feasible)
-            U = np.clip(z[self.oU:self.oS].reshape(H, NU), self.layout.u_lo, self.layout.u_hi)
+            U = np.clip(z[self.oU:self.oW].reshape(H, NU), self.layout.u_lo, self.layout.u_hi)
             S = z[self.oS:].reshape(H, self.ns)
             sol = MPCSolution(X, U, MPCStatus.OK, osqp_status, iters,
                               float(S.max()) if S.size else 0.0, slacks=S.copy())
@@ -361,7 +366,7 @@ class MPCSolver:
         w = self.lin.inputs()
         w[:, :NX] = X[:H]
         w[0, :NX] = x0
-        w[:, NX:NX + NU] = z_ws[self.oU:self.oS].reshape(H, NU)
+        w[:, NX:NX + NU] = z_ws[self.oU:self.oW].reshape(H, NU)
         w[:, NX + NU:IW_XC] = psi
         w[:, IW_XC:IW_VX] = X[1:]
         w[:, IW_VX] = v_ugv[:H]
@@ -396,9 +401,10 @@ class MPCSolver:
         seg = slice(lay.r_dyn, lay.r_dyn + NX * H)
         l[seg] = (c * self._E_dyn).ravel()
         u[seg] = l[seg]
-        for arr, rows, base_s, src, E in self._lin_bounds:
-            arr[rows] = np.minimum(base_s - out[:, src] * E, OSQP_INFTY) if arr is self._u_s else \
-                np.maximum(base_s - out[:, src] * E, -OSQP_INFTY)
+        for targets, rows, base_s, src, sE in self._lin_bounds:
+            val = base_s + out[:, src] * sE  # finite bases: checked at construction
+            for arr in targets:
+                arr[rows] = val
         # non-finite values confined to held image rows have been overwritten above
         return bool(np.isfinite(Axs).all() and np.isfinite(l).all() and np.isfinite(u).all())
 
@@ -410,7 +416,7 @@ class MPCSolver:
             y = self._shifted(self._y_prev, 1, shift)
             self._z_prev, self._y_prev = z, y
             X = z[self.oX:self.oU].reshape(H + 1, NX).copy()
-            U = np.clip(z[self.oU:self.oS].reshape(H, NU), self.layout.u_lo, self.layout.u_hi)
+            U = np.clip(z[self.oU:self.oW].reshape(H, NU), self.layout.u_lo, self.layout.u_hi)
             return MPCSolution(X, U, MPCStatus.FALLBACK_SHIFT, osqp_status, iters, float("nan"))
         # hover: level the UAV (body rates towards level, thrust holding altitude), gimbal still;
         # next call is a cold start

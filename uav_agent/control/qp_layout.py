@@ -1,11 +1,16 @@
 """Layout of the MPC's QP: variables, rows, the fixed sparsity pattern and the index maps that say
 where each step's values go. Built once per solver (:func:`build_layout`); plain data afterwards.
 
-Variables, z = [X_0 .. X_H (13 each), U_0 .. U_{H-1} (5 each), S_0 .. S_{H-1} (ns each)].
+Variables, z = [X_0 .. X_H (13 each), U_0 .. U_{H-1} (5 each), W_0 .. W_{H-1} (2 each, with the
+envelope), S_0 .. S_{H-1} (ns each)]. W_k is the horizontal part of B's world acceleration
+averaged over step k, in N's axes at t_k (m/s^2): an auxiliary variable so the envelope's 8
+facets act on 2 variables instead of on p and v at two stages each (that coupling filled the KKT
+factor: 2.4x OSQP's time per iteration). The vertical part is (v_z,k+1 - v_z,k) / dt (N is level).
 Rows, stage-major inside each block (k = 0 .. H-1; "next" is X_{k+1}):
 
     x0      X_0 = x0                                                    13       equality
     dyn     X_{k+1} - A_k X_k - B_k U_k = c_k                          H x 13   equality
+    acc     W_k - [R_z v_W(X_next) - v_W(X_k)]_xy / dt = 0  (``codegen``)  H x 2    equality
     u       T_min <= T_k <= T_max, |Omega_k| <= Omega_max, |thd_k| <= thd_max  hard
     theta   theta_min <= theta_{k+1} <= theta_max                      H        hard
     soft    one group per soft kind (``SOFT_KINDS``) and stage, each with its slack s >= 0:
@@ -13,9 +18,9 @@ Rows, stage-major inside each block (k = 0 .. H-1; "next" is X_{k+1}):
       depth    Jz X_next + d_z >= z_min - s           ^C p_N,z linearized (m)
       floor    p_z,next >= floor - s                  height in N (m)
       barrier  (v_z,next - v_z,k)/dt + 2 lam v_z,k + lam^2 (p_z,k - floor) >= -s   (m/s^2)
-      accel_h  n_i . a_W,xy <= a_max + s, i = 1..8    the world acceleration a_W averaged over
-               the step (``codegen``), horizontal: an octagon around |a_xy| <= a_max (m/s^2)
-      accel_v  |(v_z,next - v_z,k)/dt| <= a_v + s     its vertical part (m/s^2)
+      accel_h  n_i . W_k,xy <= a_max + s, i = 1..8    horizontal: an octagon around
+               |a_xy| <= a_max (m/s^2)
+      accel_v  |(v_z,next - v_z,k) / dt| <= a_v + s   vertical (m/s^2)
       speed    |v_W(X_next)| <= v_max + s             world speed, linearized (m/s)
     slack   S >= 0                                                     H x ns
 
@@ -32,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from common.model import IX_P, IX_THETA, IX_UI, IX_V, IX_VI, NU, NX
-from uav_agent.control.codegen import ACCEL_FACETS, StageLayout
+from uav_agent.control.codegen import ACCEL_FACETS, StageLayout, facet_normals
 from uav_agent.control.config import MPCConfig, QPUnits
 from uav_agent.control.limits import Bounds
 
@@ -115,12 +120,13 @@ class LinEntries:
 
 @dataclass
 class LinBound:
-    """Row bounds written each step: bound[rows] = base - out[:, src] (before scaling)."""
+    """Row bounds written each step: bound[rows] = base + sign * out[:, src] (before scaling)."""
 
     rows: np.ndarray  # (H, n)
-    side: str  # 'l' or 'u'
+    side: str  # 'l', 'u' or 'both' (an equality row)
     base: np.ndarray  # (H, n)
     src: np.ndarray  # (n,) columns of the stage linearization output (the affine terms)
+    sign: float = -1.0
 
 
 @dataclass
@@ -132,10 +138,12 @@ class QPLayout:
     m: int
     oX: int
     oU: int
+    oW: int
     oS: int
     soft: list[SoftSpec]
     r_x0: int
     r_dyn: int
+    r_acc: int
     r_u: int
     r_th: int
     r_soft: int
@@ -196,9 +204,11 @@ def build_layout(H: int, lin: StageLayout, bounds: Bounds, cfg: MPCConfig, fx_px
     ns = len(soft)
     rows_per_stage = sum(SOFT_KINDS[s.kind] for s in soft)
 
+    nW = 2 if cfg.envelope_constraint else 0
     zb = Blocks()
     oX = zb.add(H + 1, NX)
     oU = zb.add(H, NU)
+    oW = zb.add(H, nW)
     oS = zb.add(H, ns)
     n = zb.size
 
@@ -208,6 +218,7 @@ def build_layout(H: int, lin: StageLayout, bounds: Bounds, cfg: MPCConfig, fx_px
                                          else holder[0] + NX * min(j - 1, H - 1) + np.arange(NX)))
     r_dyn = rb.add(H, NX)
     holder.append(r_dyn)
+    r_acc = rb.add(H, nW)
     r_u = rb.add(H, NU)
     r_th = rb.add(H, 1)
     r_soft = rb.add(H, rows_per_stage)
@@ -248,6 +259,21 @@ def build_layout(H: int, lin: StageLayout, bounds: Bounds, cfg: MPCConfig, fx_px
     tag_A = len(sources)
     put(r_d + lin.B_rows[None, :], ucol(K, lin.B_cols), src=np.arange(lin.o_B.start, lin.o_B.stop), sign=-1.0)
     tag_B = len(sources)
+    lin_bounds: list[LinBound] = []
+    if nW:
+        # W_k - (Jx X_k + Jxc X_{k+1}) = d_k: the linearization of the (linear) mean acceleration's
+        # horizontal components (the codegen row's first two)
+        row = lin.rows["accel"]
+        r_a = r_acc + nW * K[:, None]
+        put(r_a + np.arange(nW)[None, :], oW + nW * K[:, None] + np.arange(nW)[None, :], 1.0)
+        for J_rows, J_cols, o_J, stage in ((row.Jx_rows, row.Jx_cols, row.o_Jx, K),
+                                           (row.Jxc_rows, row.Jxc_cols, row.o_Jxc, K + 1)):
+            keep = J_rows < nW
+            src = np.arange(o_J.start, o_J.stop)[keep]
+            put(r_a + J_rows[keep][None, :], xcol(stage, J_cols[keep]), src=src, sign=-1.0)
+        rows_acc = r_a + np.arange(nW)[None, :]
+        lin_bounds.append(LinBound(rows_acc, "both", np.zeros(rows_acc.shape), np.arange(row.o_d.start, row.o_d.start + nW),
+                                   sign=1.0))
     # hard boxes
     put(r_u + np.arange(NU * H), oU + np.arange(NU * H), 1.0)
     put(r_th + K, xcol(K + 1, IX_THETA), 1.0)
@@ -260,7 +286,6 @@ def build_layout(H: int, lin: StageLayout, bounds: Bounds, cfg: MPCConfig, fx_px
     l[r_th:r_th + H], u[r_th:r_th + H] = b.theta_min, b.theta_max
 
     # soft rows
-    lin_bounds: list[LinBound] = []
     soft_rows: dict[str, np.ndarray] = {}
     lam = b.barrier_rate
     dt = cfg.dt_s
@@ -289,6 +314,14 @@ def build_layout(H: int, lin: StageLayout, bounds: Bounds, cfg: MPCConfig, fx_px
             put(r, xcol(K, IX_PZ), lam * lam)
             put(r, s_col, 1.0)
             l[r], u[r] = lam * lam * b.height_floor, np.inf
+        elif kind == "accel_h":
+            rk = r[:, None] + np.arange(nrow)[None, :]
+            n_f = facet_normals()
+            w_col = oW + nW * K
+            put(rk, w_col[:, None], n_f[None, :, 0])
+            put(rk, w_col[:, None] + 1, n_f[None, :, 1])
+            put(rk, np.broadcast_to(s_col[:, None], rk.shape), -1.0)
+            l[rk], u[rk] = -np.inf, b.accel_h_facet
         elif kind == "accel_v":
             a_v = b.accel_v_max
             for rr_, sgn, lo, hi in ((r, -1.0, -np.inf, a_v), (r + 1, 1.0, -a_v, np.inf)):
@@ -308,7 +341,7 @@ def build_layout(H: int, lin: StageLayout, bounds: Bounds, cfg: MPCConfig, fx_px
                     src=np.arange(row.o_Ju.start, row.o_Ju.stop))
             sgn = 1.0 if kind == "depth" else -1.0  # slack sign: >= rows +s, <= rows -s
             put(rk, np.broadcast_to(s_col[:, None], rk.shape), sgn)
-            base = np.full(rk.shape, {"depth": b.z_min, "accel_h": b.accel_h_facet, "speed": b.speed_max}[kind])
+            base = np.full(rk.shape, {"depth": b.z_min, "speed": b.speed_max}[kind])
             if kind == "depth":
                 l[rk], u[rk] = base, np.inf
             else:
@@ -340,10 +373,12 @@ def build_layout(H: int, lin: StageLayout, bounds: Bounds, cfg: MPCConfig, fx_px
     # units (scaling): variables and the rows that carry them
     xs, us = state_units(cfg.units, fx_px, fy_px), control_units(cfg.units)
     s_units = np.array([s.unit for s in soft])
-    var_unit = np.concatenate([np.tile(xs, H + 1), np.tile(us, H), np.tile(s_units, H)])
+    a_unit = cfg.units.accel_m_s2
+    var_unit = np.concatenate([np.tile(xs, H + 1), np.tile(us, H), np.full(nW * H, a_unit), np.tile(s_units, H)])
     row_unit = np.ones(m)
     row_unit[r_x0:r_x0 + NX] = xs
     row_unit[r_dyn:r_dyn + NX * H] = np.tile(xs, H)
+    row_unit[r_acc:r_acc + nW * H] = a_unit
     row_unit[r_u:r_u + NU * H] = np.tile(us, H)
     row_unit[r_th:r_th + H] = xs[IX_THETA]
     for spec in soft:
@@ -358,8 +393,8 @@ def build_layout(H: int, lin: StageLayout, bounds: Bounds, cfg: MPCConfig, fx_px
     decouple = (dest_A[:, a_img], a_vals, dest_B[:, b_img])
 
     return QPLayout(
-        H=H, nz=n, m=m, oX=oX, oU=oU, oS=oS, soft=soft,
-        r_x0=r_x0, r_dyn=r_dyn, r_u=r_u, r_th=r_th, r_soft=r_soft, r_sl=r_sl,
+        H=H, nz=n, m=m, oX=oX, oU=oU, oW=oW, oS=oS, soft=soft,
+        r_x0=r_x0, r_dyn=r_dyn, r_acc=r_acc, r_u=r_u, r_th=r_th, r_soft=r_soft, r_sl=r_sl,
         A_indices=Aid.indices.copy(), A_indptr=Aid.indptr.copy(), Ax=Ax, l=l, u=u,
         u_lo=u_lo, u_hi=u_hi, var_unit=var_unit, row_unit=row_unit,
         dest_A=dest_A, dest_B=dest_B, lin_entries=lin_entries, lin_bounds=lin_bounds,
