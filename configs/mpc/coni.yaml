@@ -1,10 +1,12 @@
 # CoNi: relative-frame MPC with a body-fixed camera at theta = 0 (theta_dot = 0), no image cost,
 # no FOV/depth constraints (the image states are decoupled from the QP).
 # Tuning (by hand, issue 2): the same tracking weights as COPA so the comparison isolates the
-# perception terms; see copa.yaml for units. tilt_constraint off as in copa.yaml (the paper has
-# none; it is infeasible in the UGV's 3 m/s^2 + 3 m/s^2 manoeuvres).
+# perception terms; see copa.yaml for units.
 # Yaw: free (yaw_reference none). Facing the UGV (as CoNi-PID does) was measured worse for the
 # body-fixed camera: random trials 0-2 (seed 0, 60 s) visibility 0.7-0.93 -> 0.2-0.26.
+# Height floor and barrier, the envelope (world acceleration <= 3 m/s^2, speed <= 12 m/s), the
+# thrust box [g - 3, 2.5 g] and the 6 ms step budget as in copa.yaml (the soft weights are the
+# defaults of uav_agent/control/config.py, the same as copa.yaml's).
 method: coni
 horizon: 20
 dt_s: 0.1

@@ -6,11 +6,17 @@
 #        the UAV tilt, the target leaves the body-fixed FOV, the pixel linearization far outside
 #        the image stalls the QP) -> loss > 30
 #   3e-5: 1 of 3 fails; 1e-5: 0 fail, all Out-of-FOV, median ~73 px, RMSE 0.2-0.3 m  <- kept
-# OSQP with a fixed rho = 0.2 (adaptive_rho off): in the same runs adaptive rho collapsed to
-# ~1e-4 after a bad warm start and then needed > 1000 iterations (19/80 fallbacks in a replayed
-# 0.8 s window; 0/80 with rho fixed at 0.2).
+# OSQP: adaptive rho from 0.1 as the other methods (issue 11). Issue 2 fixed rho at 0.2 because
+# adaptive rho collapsed to ~1e-4 after a bad warm start on the old Ruiz-scaled QP; on the
+# unit-scaled QP fixed 0.2 is the slow one: random trial 0 (seed 0, truth) hit the 200-iteration
+# cap on most steps of its first 2 s (cold start 3525 iterations), with adaptive rho p50/p90/p99
+# 25/35/125 iterations (cold start 145), and with the 6 ms budget the fixed rho lost all 6
+# compare trials 0-5 Out-of-Range within 2-6 s.
 # Yaw: free (yaw_reference none). Facing the UGV (as CoNi-PID does) was measured worse for the
 # body-fixed camera: random trials 0-2 (seed 0, 60 s) visibility 0.7-0.93 -> 0.2-0.26.
+# Height floor and barrier, the envelope (world acceleration <= 3 m/s^2, speed <= 12 m/s), the
+# thrust box [g - 3, 2.5 g] and the 6 ms step budget as in copa.yaml (the soft weights are the
+# defaults of uav_agent/control/config.py, the same as copa.yaml's).
 method: coni-poi
 horizon: 20
 dt_s: 0.1
@@ -36,6 +42,6 @@ osqp:
   check_termination: 5
   warm_starting: true
   polishing: false
-  adaptive_rho: false
+  adaptive_rho: true
   adaptive_rho_interval: 10
-  rho: 0.2
+  rho: 0.1

@@ -11,10 +11,27 @@
 #   image 1e-4: median 15/5/14 px, RMSE 0.41/0.23/0.42 m
 #   image 3e-4: median 8.2/3.4/7.9 px, RMSE 0.39/0.22/0.37 m  (loss 0.59)
 #   image 1e-3: median 6.2/1.9/4.4 px, RMSE 0.42/0.22/0.40 m  (loss 0.57)  <- kept
-# tilt_constraint is off: the paper's OCP has none, and its envelope (|q_x|,|q_y| <=
-# sin(atan(a_max/g)/2), a_max = 3 m/s^2) is infeasible whenever the UGV's a_x and v*omega_z add
-# up to more than 3 m/s^2 (up to ~4.2 here), so its L1 slacks sat active for seconds, OSQP hit
-# its iteration cap on ~8 % of steps and the UAV lagged the target (RMSE 0.9 m vs 0.4 m without).
+# Hard and soft (issue 11; uav_agent/control/README.md has the rows):
+#   hard: dynamics, thrust in [g - 3, 2.5 g] m/s^2 (the airframe's thrust-to-weight: holding
+#         height while tilted needs more than the old cap g + 3), |body rates| <= 1 rad/s, gimbal
+#         rate and angle (met in the QP's own solution to ~1e-4 rad: the rows are unit-scaled).
+#   soft (exact penalty l1 s + quad s^2, each can be infeasible from the measured state):
+#         FOV, depth; height floor p_z >= 1 m and the height barrier (vertical thrust >= ~g when
+#         the floor is near), weighted far above tracking: a UAV that falls behind gives up
+#         distance, not height; the paper's envelope for every method: world acceleration <= 3
+#         m/s^2 (horizontal octagon + vertical) and world speed <= 12 m/s.
+# The envelope's weight trades tracking for acceleration (compare trials 0-5 of seed 0, truth
+# UGV motion, 120 s; ablation crash trials 7/87/123/179, ZOH, odometry; untimed, 2-core box):
+#   no envelope (old thrust cap g + 3): compare RMSE 0.34 m, 5/6 (one Out-of-FOV), windows
+#        > 3.5 m/s^2 12.8 %, peak 10.4 m/s^2; crash trials: 4 crashes
+#   accel_l1 3:  compare RMSE 0.40, 6/6, > 3.5: 10.5 %, peak 12.2; crash trial 87 Out-of-FOV
+#   accel_l1 5, quad 10: compare RMSE 0.65, 6/6, > 3.5: 10.5 %, peak 8.6; 87 Out-of-FOV
+#   accel_l1 30, quad 5: compare RMSE 0.86, 6/6, > 3.5: 9.7 %, peak 8.3; crash trials 4/4  <- kept
+# (the UGV itself exceeds 3 m/s^2 in ~15 % of the windows, turning at its grip limit while
+# accelerating; the relative circle adds up to ~1.7 m/s^2 on top, so the reference is not
+# reachable within the envelope and the fraction above 3.5 m/s^2 stays near 10 % whatever the
+# weight). accel_l1 100 kept the envelope tighter still and lost trial 87 Out-of-Range (5 m
+# behind). The old tilt_constraint (|q_x|, |q_y| bound) is gone: the envelope rows replace it.
 method: copa
 horizon: 20
 dt_s: 0.1
@@ -34,12 +51,23 @@ R:
   body_rate: [0.5, 0.5, 0.2]
   gimbal_rate: 0.1
 terminal_scale: 5.0
-soft:
-  fov_l1: 2.0
+soft:                  # per unit of violation (and its square) per stage
+  fov_l1: 2.0          # px
   fov_quad: 1.0e-3
-  depth_l1: 200.0
+  depth_l1: 200.0      # m
   depth_quad: 100.0
-osqp:
+  floor_l1: 2000.0     # m below height_floor_m
+  floor_quad: 1000.0
+  barrier_l1: 500.0    # m/s^2 below the height barrier
+  barrier_quad: 50.0
+  accel_l1: 30.0       # m/s^2 beyond the envelope
+  accel_quad: 5.0
+  speed_l1: 30.0       # m/s above 12 m/s
+  speed_quad: 5.0
+height_floor_m: 1.0          # reference height 2 m
+height_barrier_rate: 1.5     # 1/s
+step_budget_ms: 6.0          # of the 10 ms control period (100 Hz): OSQP's time limit is what is left
+osqp:                        # tolerances of the unit-scaled QP (uav_agent/control/scaling.py)
   eps_abs: 1.0e-3
   eps_rel: 5.0e-4
   max_iter: 200
