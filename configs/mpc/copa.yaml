@@ -75,5 +75,5 @@ osqp:                        # tolerances of the unit-scaled QP (uav_agent/contr
   warm_starting: true
   polishing: false
   adaptive_rho: true
-  adaptive_rho_interval: 10
-  rho: 0.1
+  adaptive_rho_interval: 25   # 10 -> 25 (issue 11): circle_demo closed loop iterations p99 65 -> 35,
+  rho: 0.1                    # step p99 2.2 -> 1.3 ms; trial 123 p90 85 -> 70 (CoNi-POI keeps 10: 35 -> 95)
