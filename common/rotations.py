@@ -113,12 +113,6 @@ def yaw_of_quat(q: np.ndarray) -> float:
     return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
 
 
-def child_z_in_parent(q_X_Y: np.ndarray) -> np.ndarray:
-    """z_Y expressed in X (the third column of R_X_Y), (3,), for a unit wxyz quaternion."""
-    w, x, y, z = q_X_Y
-    return np.array([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)])
-
-
 def parent_z_in_child(q_X_Y: np.ndarray) -> np.ndarray:
     """z_X expressed in Y (the third row of R_X_Y), (3,), for a unit wxyz quaternion."""
     w, x, y, z = q_X_Y
