@@ -14,6 +14,7 @@ control:
   mpc_config: null                   # configs/mpc/copa.yaml
   reference: {kind: circle, radius_m: 1.0, rate_rad_s: 0.5, height_m: 2.0}
   ugv_history_s: 1.0
+  step_budget_ms: 6.0                # OSQP's time limit: what is left of 6 ms after the linearization
 predictor:
   kind: tcn                          # the shipped model (uav_agent/prediction/models/tcn_sim.npz)
 link:

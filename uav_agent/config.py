@@ -51,6 +51,9 @@ class ControlConfig(StrictModel):
     reference: ReferenceSpec = Field(default_factory=lambda: {"kind": "circle", "radius_m": 1.0,
                                                               "rate_rad_s": 0.5, "height_m": 2.0})
     ugv_history_s: float = Field(1.0, gt=0.0, le=60.0, description="UGV-motion history the predictor gets (s)")
+    step_budget_ms: float | None = Field(
+        6.0, gt=0.0, le=1000.0, description="wall-clock budget of one MPC step (ms; OSQP's time limit is what is "
+        "left after the linearization): a step never overruns the control period; None: iterations only")
 
 
 class FlightConfig(StrictModel):

@@ -409,6 +409,7 @@ class UAVAgent:
 def build_agent(cfg: UAVAgentConfig, transport: Transport, link=None, clock=time.time):
     """The agent with its pipeline, camera, link and telemetry from ``cfg`` (the caller closes them
     through ``close_agent``)."""
+    from common.config import with_overrides
     from uav_agent.control.config import load_mpc_config
     from uav_agent.control.controllers import make_controller
     from uav_agent.estimation import load_estimator_config
@@ -426,6 +427,7 @@ def build_agent(cfg: UAVAgentConfig, transport: Transport, link=None, clock=time
                         f"({vehicle.camera.width_px}, {vehicle.camera.height_px})", ExitStatus.CONFIG_ERROR)
     mpc_cfg = load_mpc_config(cfg.path(cfg.control.mpc_config, "control.mpc_config")
                               if cfg.control.mpc_config else cfg.control.method)
+    mpc_cfg = with_overrides(mpc_cfg, "control.step_budget_ms", step_budget_ms=cfg.control.step_budget_ms)
     reference = ReferenceClock(_build_reference(cfg.control.reference))
     predictor = cfg.predictor.build(mpc_cfg.horizon, mpc_cfg.dt_s)
     controller = make_controller(cfg.control.method, reference, vehicle, predictor=predictor, cfg=mpc_cfg)

@@ -66,7 +66,8 @@ soft:                  # per unit of violation (and its square) per stage
   speed_quad: 5.0
 height_floor_m: 1.0          # reference height 2 m
 height_barrier_rate: 1.5     # 1/s
-step_budget_ms: 6.0          # of the 10 ms control period (100 Hz): OSQP's time limit is what is left
+step_budget_ms: null         # no wall-clock limit here (trials are deterministic whatever the load); the UAV
+                             # agent sets 6 ms of its 10 ms period (configs/uav.yaml control.step_budget_ms)
 osqp:                        # tolerances of the unit-scaled QP (uav_agent/control/scaling.py)
   eps_abs: 1.0e-3
   eps_rel: 5.0e-4

@@ -404,7 +404,11 @@ def test_configs_load_and_reject_unknown_fields():
         assert cfg.method == m and cfg.horizon == 20 and cfg.dt_s == pytest.approx(0.1)
         # the envelope and the height priority hold for every method
         assert cfg.envelope_constraint and cfg.height_constraint
-        assert 0.0 < cfg.step_budget_ms < 1e3 * 0.01  # inside the 100 Hz control period
+        assert cfg.step_budget_ms is None  # trials: no wall-clock limit (deterministic whatever the load)
+    from uav_agent.config import load_agent_config
+
+    budget = load_agent_config().control.step_budget_ms  # the agent's: inside its 100 Hz control period
+    assert budget is not None and 0.0 < budget < 1e3 * 0.01
     with pytest.raises(ConfigError, match="Q.positon"):
         parse_config({"Q": {"positon": [1, 1, 1]}}, MPCConfig)
     with pytest.raises(ConfigError, match="fov_constraint"):

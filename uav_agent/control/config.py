@@ -219,10 +219,11 @@ class MPCConfig(StrictModel):
     osqp: OSQPSettings = OSQPSettings()
     pid: PIDGains = PIDGains()
 
-    step_budget_ms: float = Field(
-        6.0, gt=0.0, le=1000.0, description="wall-clock budget of one MPC step (ms): OSQP's time "
+    step_budget_ms: float | None = Field(
+        None, gt=0.0, le=1000.0, description="wall-clock budget of one MPC step (ms): OSQP's time "
         "limit is what is left of it after the linearization, so a step never overruns the control "
-        "period (10 ms at 100 Hz; the rest is for the predictor, estimator and messaging)")
+        "period (the UAV agent sets 6 ms of its 10 ms: control.step_budget_ms in configs/uav.yaml). "
+        "None: no time limit, only max_iter (the simulator's trials: deterministic whatever the load)")
     ugv_speed_extrapolation_s: float = Field(
         0.1, ge=0.0, description="UGV speed for the envelope rows: the latest v_x carried forward by "
         "a_x * age, age capped at this (s; as the predictors do)")

@@ -285,7 +285,7 @@ class MPCSolver:
         z_ws[self.oX:self.oX + NX] = x0
         self._qs[self.oX:self.oU] = self._q_x_fac * x_ref.ravel()
 
-        budget_s = 1e-3 * self.cfg.step_budget_ms
+        budget_s = math.inf if self.cfg.step_budget_ms is None else 1e-3 * self.cfg.step_budget_ms
         so = self.cfg.osqp
         t_lin = time.perf_counter() - t0
         t_qp = t_ext = 0.0
@@ -307,7 +307,8 @@ class MPCSolver:
             if not lin_ok:
                 ok, osqp_status = False, "non-finite linearization"
                 break
-            self.qp.set_time_limit(budget_s - (tb - t0))
+            if math.isfinite(budget_s):
+                self.qp.set_time_limit(budget_s - (tb - t0))
             self.qp.update(self._qs, self._l_s, self._u_s, self._Axs)
             res = self.qp.solve(z_ws / self._D, y_ws * self._y_to_s)
             iters += res.iterations
