@@ -77,21 +77,26 @@ def add_ugv(nested) -> None:
     p.set_defaults(func=run_ugv)
 
 
+def _load_sim_inputs(args: argparse.Namespace):
+    """(scenario with the --seed override, vehicle config, simulator config) of a sim node's options."""
+    from common.config import load_vehicle, with_overrides
+    from sim.config import load_sim_config
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.seed is not None:
+        scenario = with_overrides(scenario, "--seed", seed=args.seed)
+    return scenario, load_vehicle(args.vehicle), load_sim_config(args.sim_config)
+
+
 def run_ugv(args: argparse.Namespace) -> int:
     configure_logging(args.log_level)
 
     def body(stop) -> ExitStatus:
-        from common.config import load_vehicle, with_overrides
         from common.transport import TransportConfig, open_transport
-        from sim.config import load_sim_config
-        from sim.scenario import load_scenario
         from sim.ugv_node import main
 
-        scenario = load_scenario(args.scenario)
-        if args.seed is not None:
-            scenario = with_overrides(scenario, "--seed", seed=args.seed)
-        vehicle = load_vehicle(args.vehicle)
-        sim_cfg = load_sim_config(args.sim_config)
+        scenario, vehicle, sim_cfg = _load_sim_inputs(args)
         tcfg = config_from_cli(args, TransportConfig(listen=[SIM_UGV_LISTEN]))
         transport = open_transport(tcfg, identity=SIM_IDENTITY)
         try:
@@ -156,19 +161,13 @@ def run_vehicle(args: argparse.Namespace) -> int:
     configure_logging(args.log_level)
 
     def body(stop) -> ExitStatus:
-        from common.config import load_vehicle, parse_config, with_overrides
+        from common.config import parse_config
         from common.transport import TransportConfig, open_transport
-        from sim.config import load_sim_config
-        from sim.scenario import load_scenario
         from sim.vehicle.config import load_vehicle_sim_config
         from sim.vehicle.node import VehicleOutputs
         from uav_agent.mavlink.errors import LinkError
 
-        scenario = load_scenario(args.scenario)
-        if args.seed is not None:
-            scenario = with_overrides(scenario, "--seed", seed=args.seed)
-        vehicle = load_vehicle(args.vehicle)
-        sim_cfg = load_sim_config(args.sim_config)
+        scenario, vehicle, sim_cfg = _load_sim_inputs(args)
         cfg = load_vehicle_sim_config(args.config)
         data = cfg.model_dump()
         ep = data["endpoint"]
