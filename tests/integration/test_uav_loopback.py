@@ -1,0 +1,191 @@
+"""Loopback integration of the whole UAV side: ``copa sim vehicle``, ``copa ugv`` and ``copa uav`` as
+three processes on 127.0.0.1 (``experiments.loopback.LoopbackFlight``: Zenoh over TLS with mutual
+authentication and access control from a fresh PKI, MAVLink 2 over real UDP), the agent flying on
+rendered camera frames (AprilTag bundle -> estimator -> TCN -> MPC), each process recording its
+Rerun telemetry to its own .rrd.
+
+One flight of ``FOLLOW_S`` seconds of following on ``SCENARIO`` (the agent arms, takes off, finds the
+bundle, prestreams and requests OFFBOARD itself; the simulated UGV starts when OFFBOARD begins, so
+every run follows the same scripted UGV profile). Scored by ``experiments.loopback.score`` from the
+simulator's truth (``SimUAVTruth`` at 50 Hz, collected by this process's observer session):
+
+- the target (N's origin) inside the image in >= 99 % of the truth samples while following;
+- RMSE of the true relative position against the agent's reference <= 0.5 m;
+- the longest gap between two OFFBOARD setpoints, measured by the vehicle on arrival, <= 100 ms;
+- all three processes exit 0 on SIGTERM (the agent first: it sends its land command);
+- the three .rrd files merge into one recording (``common.telemetry.merge_recordings``) that holds
+  the expected entities of each process (read back with ``rerun.chunk.RrdReader``) and passes
+  ``rerun rrd verify``.
+
+On a failure the message carries what tells timing from the agent apart: the agent's own send-side
+setpoint gap and loop overruns, the vehicle's overruns and real-time re-anchors, detection times.
+"""
+
+from __future__ import annotations
+
+import collections
+import re
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from common import telemetry as T
+from common.config import with_overrides
+from experiments.loopback import LoopbackFlight, score
+from sim.scenario import load_scenario
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(300)]
+
+SCENARIO = "scenarios/circle_demo.yaml"
+FOLLOW_S = 30.0
+START_TIMEOUT_S = 90.0  # interpreters' start, heartbeat, preflight, arm, takeoff, first tag, prestream
+SCENARIO_MARGIN_S = 40.0  # the simulator's scenario outlives the flight by this much
+MIN_VISIBILITY = 0.99
+MAX_RMSE_M = 0.5
+MAX_SETPOINT_GAP_MS = 100.0
+
+# what each process must have recorded: entity path -> minimum rows per second of following (about a
+# third of what it logs on this machine: camera ~12 Hz, scene ~10 Hz, plans ~7 Hz, series 10-50 Hz)
+EXPECTED_HZ = {
+    T.UAV_IMAGE: 3.0,  # camera frames (decimated for telemetry) with the detected tags
+    T.UAV_TAGS: 3.0,
+    T.UAV_TARGET_PX: 3.0,
+    T.UAV_SCENE_BODY: 3.0,
+    T.UAV_SCENE_CAMERA: 3.0,
+    T.UAV_SCENE_PLAN: 2.0,
+    T.UAV_SCENE_REFERENCE: 1.0,
+    T.UAV_SCENE_UGV_FORECAST: 1.0,
+    f"{T.UAV_SERIES_IMAGE}/u_I_px": 10.0,
+    f"{T.UAV_SERIES_ATTITUDE}/gimbal_angle_deg": 10.0,
+    f"{T.UAV_SERIES_A_X}/measured": 2.0,
+    f"{T.UAV_SERIES_OMEGA_Z}/forecast_1s": 2.0,
+    T.UAV_SERIES_MPC_TIME: 2.0,
+    f"{T.UAV_SERIES_MPC_QP}/iterations": 2.0,
+    f"{T.UAV_SERIES_ESTIMATOR}/pos_std_m/x": 2.0,
+    f"{T.UAV_SERIES_LINK}/ugv_motion": 2.0,
+    "ugv/ugv1/estimate/v_x_m_s": 10.0,
+    "ugv/ugv1/wheels/left_m_s": 10.0,
+    T.SIM_IN_N_UAV: 3.0,
+    T.SIM_WORLD_UAV: 3.0,
+    T.SIM_WORLD_UGV: 3.0,
+    f"{T.SIM_SERIES_IMAGE}/u_I_px": 10.0,
+}
+EXPECTED_EVENTS = (T.UAV_MODE, T.UAV_LOG)  # at least one row each
+EXPECTED_STATIC = (T.UAV_CAMERA, T.UAV_IMAGE_CENTRE, T.UAV_SCENE_UGV)
+
+
+def _scenario_file(out: Path) -> Path:
+    """SCENARIO with a duration that outlives the flight (the simulator ends with its scenario)."""
+    sc = load_scenario(SCENARIO)
+    sc = with_overrides(sc, "test", duration_s=max(sc.duration_s, FOLLOW_S + SCENARIO_MARGIN_S + START_TIMEOUT_S))
+    p = out / "scenario.yaml"
+    p.write_text(yaml.safe_dump(sc.model_dump(mode="json"), sort_keys=False))
+    return p
+
+
+def _rrd_rows(path: Path) -> tuple[collections.Counter, set, list, list]:
+    """(temporal rows per entity, entities with static data, recordings, blueprints) of an .rrd file."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    rows: collections.Counter = collections.Counter()
+    static: set = set()
+    for ch in reader.stream():
+        entity = ch.entity_path.lstrip("/")
+        if ch.is_static:
+            static.add(entity)
+        else:
+            rows[entity] += ch.num_rows
+    return rows, static, reader.recordings(), reader.blueprints()
+
+
+def _diagnosis(flight: LoopbackFlight, summary: dict, statuses: list) -> str:
+    """What separates a loaded machine from an agent fault (for assertion messages)."""
+    c = statuses[-1].counters if statuses else {}
+    keep = ("setpoint_max_gap_ms", "overruns", "setpoints", "pipeline_detections", "pipeline_frames",
+            "camera_dropped", "estimator_resets", "estimator_tag_gated", "pipeline_envelope_violations",
+            "pipeline_nonfinite_setpoints")
+    agent = {k: c[k] for k in keep if k in c}
+    vlog = flight.log("vehicle")
+    done = [ln for ln in vlog.splitlines() if "sim vehicle done" in ln]
+    behind = re.findall(r"fell ([0-9.]+) s behind real time", vlog)
+    return (f"\nsummary: { {k: summary.get(k) for k in ('status', 'duration_s', 'rmse_m', 'visibility_rate', 'setpoint_max_gap_ms', 'loop_ms', 'mpc_step_ms', 'tag_detect_ms', 'modes')} }"
+            f"\nagent counters (its send-side setpoint gap, its loop overruns): {agent}"
+            f"\nvehicle: {done[-1] if done else 'no final line'}; fell behind real time {behind or 'never'}"
+            f"\nlogs: {flight.log_dir}")
+
+
+@pytest.fixture(scope="module")
+def flown(tmp_path_factory):
+    out = tmp_path_factory.mktemp("uav-loopback")
+    rrd_dir = out / "rrd"
+    env = T.session_env()
+    flight = LoopbackFlight(_scenario_file(out), "uav.yaml", "ugv.yaml", log_dir=out / "logs", rrd_dir=rrd_dir,
+                            env=env)
+    t0 = time.monotonic()
+    followed = False
+    alive_at_end = {}
+    try:
+        flight.start()
+        followed = flight.wait_phase("follow", START_TIMEOUT_S)
+        if followed:
+            t_end = time.monotonic() + FOLLOW_S
+            while time.monotonic() < t_end and all(flight.alive(n) for n in flight.procs):
+                time.sleep(0.1)
+        alive_at_end = {n: flight.alive(n) for n in flight.procs}
+    finally:
+        codes = flight.stop()
+    truth, estimates, statuses = flight.obs.snapshot()
+    summary = score(truth, estimates)
+    yield {"flight": flight, "followed": followed, "codes": codes, "alive_at_end": alive_at_end, "summary": summary,
+           "statuses": statuses, "rrd_dir": rrd_dir, "env": env, "out": out, "wall_s": time.monotonic() - t0,
+           "diagnosis": _diagnosis(flight, summary, statuses)}
+
+
+def test_the_agent_follows_on_rendered_frames(flown):
+    s, why = flown["summary"], flown["diagnosis"]
+    assert flown["followed"], f"never reached follow (phase {flown['flight'].phase()!r})" + why
+    assert all(flown["alive_at_end"].values()), f"a process died while following: {flown['alive_at_end']}" + why
+    assert s["status"] == "ok", why
+    assert s["duration_s"] >= FOLLOW_S - 2.0, why  # followed the whole time (not landed early)
+    assert s["truth_samples"] >= 0.8 * 50.0 * FOLLOW_S, why  # the observer saw the truth at ~50 Hz
+    assert s["visibility_rate"] >= MIN_VISIBILITY, why
+    assert s["rmse_m"] <= MAX_RMSE_M, why
+    print(f"loopback flight: {s['duration_s']:.1f} s followed, RMSE {s['rmse_m']:.3f} m, visibility "
+          f"{100 * s['visibility_rate']:.2f} %, median image distance {s['median_image_distance_px']:.1f} px, "
+          f"setpoint gap {s['setpoint_max_gap_ms']:.0f} ms, wall {flown['wall_s']:.0f} s" + why)
+
+
+def test_the_setpoint_stream_never_gaps_more_than_100_ms(flown):
+    s = flown["summary"]
+    assert flown["followed"], flown["diagnosis"]
+    assert s["setpoint_max_gap_ms"] <= MAX_SETPOINT_GAP_MS, flown["diagnosis"]
+
+
+def test_all_three_exit_0_on_sigterm(flown):
+    assert flown["followed"], flown["diagnosis"]
+    assert flown["codes"] == {"uav": 0, "ugv": 0, "vehicle": 0}, flown["diagnosis"]
+    log = flown["flight"].log("uav")
+    assert "signal SIGTERM: stopping" in log and "Traceback" not in log
+    assert re.search(r"flight: landing \(.*stopping", log), "the agent sent its land command on SIGTERM"
+
+
+def test_the_merged_recording_holds_every_process_and_verifies(flown):
+    assert flown["followed"], flown["diagnosis"]
+    files = sorted(flown["rrd_dir"].glob("*.rrd"))
+    assert {f.name for f in files} == {"sim.rrd", "ugv.rrd", "uav.rrd"}
+    merged = T.merge_recordings(files, flown["out"] / "flight.rrd")  # rrd optimize + rrd verify
+    T.verify_rrd(merged)  # and once more on its own: the file as a viewer would load it
+    rows, static, recordings, blueprints = _rrd_rows(merged)
+    assert [(r.application_id, r.recording_id) for r in recordings] == \
+        [(T.APPLICATION_ID, flown["env"][T.ENV_RECORDING_ID])], "one recording, the session's"
+    short = {e: (rows.get(e, 0), int(hz * FOLLOW_S)) for e, hz in EXPECTED_HZ.items() if rows.get(e, 0) < hz * FOLLOW_S}
+    assert not short, f"entities missing or short (rows, expected at least): {short}"
+    assert all(rows.get(e, 0) >= 1 for e in EXPECTED_EVENTS), {e: rows.get(e, 0) for e in EXPECTED_EVENTS}
+    assert not [e for e in EXPECTED_STATIC if e not in static], static
+    assert blueprints, "the layout (blueprint) travels with the recording"
+    for name in ("sim", "ugv", "uav"):  # nothing lost in the merge
+        alone, _, _, _ = _rrd_rows(flown["rrd_dir"] / f"{name}.rrd")
+        assert all(rows[e] == n for e, n in alone.items()), name
