@@ -18,6 +18,12 @@ period k (t = k / controller_hz) runs four steps:
    rotorpy's rate loop); the wheel encoders are read at the UGV-motion rate.
 
 Every loop is bounded by the duration; nothing here waits on wall-clock time.
+
+Fault hook (tests): ``run_trial(..., camera_fault=f)`` with ``perception='tags'`` passes every
+rendered frame, as it is delivered, through ``f(t_s, frame) -> CameraFrame | None`` (``CameraFault``):
+the frame it returns reaches the pipeline (the same one, or an altered one: a covered lens, a
+corrupt buffer), None means the frame never arrives (a camera that stalls). Frames withheld this
+way are counted in the result's ``counters['sim_camera_frames_withheld']``.
 """
 
 from __future__ import annotations
@@ -46,6 +52,8 @@ from uav_agent.perception.types import CameraFrame
 from uav_agent.pipeline import Perception, UAVPipeline, make_pipeline
 
 ControllerFactory = Callable[[Reference], Controller]
+CameraFault = Callable[[float, CameraFrame], Union[CameraFrame, None]]
+"""f(t_s, frame) -> the frame to deliver, or None (see the module docstring)."""
 
 
 @dataclass
@@ -140,10 +148,10 @@ class TrialSensors:
     the encoders); with ``truth`` perception the measured relative state (``Sensors``); with
     ``tags`` the rendered camera frames (``sim.render``: captured at 30 Hz on controller steps,
     delivered after their latency), the autopilot's attitude and rates and the gimbal's angle
-    feedback (``AutopilotSensor``)."""
+    feedback (``AutopilotSensor``). ``camera_fault``: see the module docstring."""
 
     def __init__(self, world: SimWorld, vehicle: VehicleConfig, sim_cfg: SimConfig, streams: dict,
-                 perception: Perception, perception_setup=None):
+                 perception: Perception, perception_setup=None, camera_fault: CameraFault | None = None):
         rates = sim_cfg.rates
         self.motion_every = max(1, int(round(rates.controller_hz / rates.ugv_motion_hz)))
         self.period = rates.controller_period_s
@@ -153,6 +161,8 @@ class TrialSensors:
                          if sim_cfg.ugv_motion.source == "odometry" else None)
         self.ticks: list[tuple[float, int, int]] = []
         self.render_ms: list[float] = []
+        self.camera_fault = camera_fault
+        self.frames_withheld = 0
         if perception is Perception.TAGS:
             from sim.render import CameraSchedule, FrameDelay
             from sim.render.camera import make_renderer
@@ -194,6 +204,11 @@ class TrialSensors:
             self.frames.push(k, CameraFrame(stamp_s=t_s, image=image, seq=self._seq, source="sim_camera"))
             self._seq += 1
         for _, frame in self.frames.pop_due(k):
+            if self.camera_fault is not None:
+                frame = self.camera_fault(t_s, frame)
+                if frame is None:
+                    self.frames_withheld += 1
+                    continue
             pipeline.on_frame(frame)
 
     def after_plant(self, k: int, world: SimWorld) -> None:
@@ -266,13 +281,15 @@ def run_trial(
     progress: Callable[[float], None] | None = None,
     perception: Perception | str = Perception.TRUTH,
     perception_setup=None,
+    camera_fault: CameraFault | None = None,
 ) -> TrialResult:
     """Run one trial; see the module docstring. ``record=False`` keeps only the series the metrics
     use (see TrialResult) and skips the rest of the recording. ``progress(t_s)``, if given, is
     called once per controller period with the simulated time (for progress bars).
     ``perception``: 'truth' (the measurement model) or 'tags' (rendered frames, the detector and
     the estimator; ``perception_setup``: a ``uav_agent.perception.setup.PerceptionSetup``,
-    default configs/perception.yaml's)."""
+    default configs/perception.yaml's). ``camera_fault``: a fault on the rendered frames (tags
+    perception; see the module docstring)."""
     wall0 = time.perf_counter()
     reference = scenario.build_reference()
     ctrl = _as_controller(controller_factory_or_controller, reference)
@@ -284,7 +301,9 @@ def run_trial(
     pipeline = build_pipeline(ctrl, vehicle, sim_cfg, perception, perception_setup)
     streams = scenario.streams()
     world = SimWorld(scenario, vehicle, sim_cfg, streams)
-    sensors = TrialSensors(world, vehicle, sim_cfg, streams, perception, perception_setup)
+    if camera_fault is not None and perception is not Perception.TAGS:
+        raise ValueError("camera_fault needs perception='tags' (there are no frames otherwise)")
+    sensors = TrialSensors(world, vehicle, sim_cfg, streams, perception, perception_setup, camera_fault)
     period = sim_cfg.rates.controller_period_s
     n_steps = int(round(scenario.duration_s / period))
     K = n_steps + 1
@@ -369,5 +388,6 @@ def run_trial(
         timing=timing,
         series=series,
         error=error,
-        counters=pipeline.counters.as_dict(),
+        counters={**pipeline.counters.as_dict(),
+                  **({"sim_camera_frames_withheld": sensors.frames_withheld} if camera_fault is not None else {})},
     )
