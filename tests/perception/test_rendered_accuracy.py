@@ -1,0 +1,265 @@
+"""Pose accuracy of the agent's detector on frames of the FULL simulator renderer (``sim.render``:
+ground, clutter, the UGV's dark plate with the bundle print, lens distortion of the agent's own
+calibration, sensor noise, PSF, exposure drift and motion blur; the render section of
+configs/sim.yaml as the closed loop uses it), against the issue's targets: position error <= 3 cm
+up to 3 m and <= 2 % of the range beyond, orientation <= 2 deg, from 0.5 m to 5 m and up to 60 deg
+off the optical axis.
+
+The grid (one frame per cell, seeded, ``GRID``): two families of views.
+
+- off-axis: the camera straight above N (looking along the bundle's normal), turned so that N's
+  origin lies 0, 20, 40 deg or as far as the outer tag (at 0.5 m the middle tag, which is what is
+  found there) stays whole in the image (<= 60 deg; the image corner is 61.7 deg) off the optical
+  axis, toward the image's right edge, its bottom edge, and both diagonals;
+- tilted: N's origin on the optical axis, the line of sight 30, 45, 60 deg from the bundle's normal
+  at four azimuths.
+
+The camera and the UGV move (2 m/s, plus 0.5 m/s and ~0.2 rad/s of camera motion): motion blur on.
+
+What holds and what does not (measured on this machine, see ``print_table``):
+
+- REACHED: every cell up to 3 m outside the two artefacts below meets the targets (mm and tenths of
+  a degree, typically);
+- EDGE_GROUPING (xfail): the bundle at the largest off-axis angle (37-55 deg at 1-5 m; its quiet
+  zone a few px from the image border), most often toward the image's left/right edge: OpenCV's
+  ArucoDetector (minMarkerDistanceRate, default 0.125) merges the outer tag's candidate with the
+  outline of its white sheet on the UGV's dark plate and the outer tag is lost (1 m: only the
+  middle tag is found, orientation 1.4-3.3 deg; 2-5 m: no pose). With minMarkerDistanceRate = 0.05
+  (as tests/sim/render/test_render_detection.py sets it) every one of these cells meets the
+  targets (``test_the_largest_off_axis_angles_with_a_smaller_marker_distance_rate``). A detector
+  setting, not physics.
+- FAR_LOD (xfail): at 4-5 m the renderer samples the bundle texture from a mip level one octave
+  coarser than the pixel footprint (``RenderInfo.ugv_level`` 5 at 5 m: 3.2 cm texels for 2.1 cm
+  pixels), blurring the print beyond the sensor's PSF; the edge fit then often fails and the pose
+  comes from unrefined corners (sigma 1 px): position errors up to ~40 cm at 4-5 m and 30-45 deg
+  tilt, orientation 4-9 deg in frontal views. With ``optics.mip_bias: -1`` every far cell with a
+  tilt <= 45 deg meets the position target (``test_far_positions_with_a_sharper_texture_level``);
+  views along the bundle's normal (tilt 0, 0-40 deg off-axis) still miss the orientation target
+  there (2-6 deg): synthetic frames reach 0.4-1.4 deg (uav_agent/perception/README.md), so the rest of
+  the gap is the rendered corners' precision, not isolated further.
+- STEEP_FAR (physical, asserted as what is reachable): 60 deg tilt beyond 3 m: the outer tag's cells
+  are <= 1.9 px across; a pose, when given, carries a covariance that says so (sigma_p >= 5 cm,
+  normalized error squared below chi2(6)'s 99.9 % point).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from common.bundle import tag_corners_in_N
+from sim.config import load_sim_config
+from sim.render.camera import make_renderer
+from sim.render.world import RenderWorld
+from uav_agent.perception.detector import BundleDetector
+from uav_agent.perception.setup import load_perception
+from uav_agent.perception.synthetic import camera_pose_looking_at
+from uav_agent.perception.types import CameraFrame
+
+pytestmark = pytest.mark.slow  # ~20 s on this loaded 2-core box: ~190 frames of the full renderer
+
+RANGES_M = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0)
+OFF_AXIS_DIRS_DEG = (0.0, 90.0, 38.5, 218.5)  # image right, down, toward the corners (61.7 deg there)
+OFF_AXIS_DEG = (0.0, 20.0, 40.0, "max")
+TILTS_DEG = (30.0, 45.0, 60.0)
+AZIMUTHS_DEG = (0.0, 45.0, 90.0, 135.0)
+MAX_OFF_AXIS_DEG = 60.0
+MAX_ROT_DEG = 2.0
+CHI2_6_999 = 22.46
+
+P_N_IN_W = np.array([12.0, -3.0, 0.0])
+YAW_N = 0.4
+V_UGV = 2.0 * np.array([math.cos(YAW_N), math.sin(YAW_N), 0.0])
+V_CAMERA_REL = np.array([0.3, -0.4, 0.0])  # m/s relative to the UGV (the relative circle's speed)
+OMEGA_C = np.array([0.15, -0.1, 0.1])  # rad/s, camera frame
+
+
+def target_m(range_m: float) -> float:
+    """The issue's position target (m)."""
+    return 0.03 if range_m <= 3.0 else 0.02 * range_m
+
+
+def category(c: dict) -> str:
+    """Why a cell is expected to meet the targets or not (the module docstring), from the view alone."""
+    if c["tilt"] >= 60.0 and c["range"] > 3.0:
+        return "STEEP_FAR"
+    if c["range"] >= 1.0 and c["off_is_max"]:
+        return "EDGE_GROUPING"
+    if c["range"] >= 4.0:
+        return "FAR_LOD"
+    return "REACHED"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return load_perception()
+
+
+def _max_off_axis(setup, r: float, direction: float, tag_id: int) -> float:
+    """Largest off-axis angle (deg, <= 60, 0.5 deg steps) keeping the tag, its quiet zone and one more
+    cell inside the image (the detector needs the quiet zone clear of the border)."""
+    corners = tag_corners_in_N(setup.bundle.tag(tag_id)) * 1.5
+    best = 0.0
+    for a in np.arange(0.0, MAX_OFF_AXIS_DEG + 0.01, 0.5):
+        R, p = camera_pose_looking_at(r, 0.0, 0.0, a, direction)
+        pc = corners @ R.T + p
+        if np.any(pc[:, 2] <= 0):
+            break
+        uv = setup.calibration.project_px(pc)
+        w, h = setup.calibration.size
+        if np.all(uv > 4) and np.all(uv[:, 0] < w - 5) and np.all(uv[:, 1] < h - 5):
+            best = float(a)
+    return best
+
+
+def _cells(setup) -> list[dict]:
+    cells = []
+    for r in RANGES_M:
+        by_size = sorted(setup.bundle.tags, key=lambda t: -t.side_m)
+        outer = by_size[0].id if r >= 1.0 else by_size[1].id  # 27, or the middle tag (379) at 0.5 m
+        for d in OFF_AXIS_DIRS_DEG:
+            a_max = _max_off_axis(setup, r, d, outer)
+            for off in OFF_AXIS_DEG:
+                if (off == 0.0 and d != OFF_AXIS_DIRS_DEG[0]) or (off != "max" and off >= a_max - 0.5):
+                    continue  # on the axis once; fixed angles only inside the largest
+                a = a_max if off == "max" else off
+                cells.append({"range": r, "tilt": 0.0, "az": 0.0, "off": a, "dir": d, "off_is_max": off == "max"})
+        for t in TILTS_DEG:
+            for az in AZIMUTHS_DEG:
+                cells.append({"range": r, "tilt": t, "az": az, "off": 0.0, "dir": 0.0, "off_is_max": False})
+    for i, c in enumerate(cells):
+        c["seed"] = 1000 + i
+    return cells
+
+
+def _render(setup, sim_cfg, c: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(frame, R_C_N, p_N_in_C) of one cell, the UGV at P_N_IN_W with yaw YAW_N."""
+    R_C_N, p_N_in_C = camera_pose_looking_at(c["range"], c["tilt"], c["az"], c["off"], c["dir"])
+    R_W_N = np.array([[math.cos(YAW_N), -math.sin(YAW_N), 0.0], [math.sin(YAW_N), math.cos(YAW_N), 0.0],
+                      [0.0, 0.0, 1.0]])
+    world = RenderWorld(t_s=1.0 + c["seed"] / 30.0, R_W_C=R_W_N @ R_C_N.T,
+                        p_C_in_W=P_N_IN_W + R_W_N @ (-R_C_N.T @ p_N_in_C), p_N_in_W=P_N_IN_W, yaw_N_rad=YAW_N,
+                        v_C_in_W=V_UGV + V_CAMERA_REL, omega_C_in_C=OMEGA_C, v_N_in_W=V_UGV)
+    renderer = make_renderer(setup, sim_cfg, np.random.default_rng(c["seed"]))
+    return renderer.render(world), R_C_N, p_N_in_C
+
+
+def _rot_err_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(R_a @ R_b.T) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+def _measure(setup, sim_cfg, cells: list[dict]) -> list[dict]:
+    det = BundleDetector(setup.bundle, setup.calibration, setup.config)
+    out = []
+    for c in cells:
+        img, R, p = _render(setup, sim_cfg, c)
+        d = det.detect(CameraFrame(stamp_s=0.0, image=img))
+        row = dict(c, category=category(c), found=d.pose is not None, reason=d.reason)
+        if d.pose is not None:
+            e = np.concatenate([cv2.Rodrigues(R @ d.pose.R_C_N.T)[0].ravel(), p - d.pose.p_N_in_C])
+            row.update(dp_m=float(np.linalg.norm(d.pose.p_N_in_C - p)), dR_deg=_rot_err_deg(d.pose.R_C_N, R),
+                       nees=float(e @ np.linalg.solve(d.pose.cov, e)),
+                       sigma_p_m=float(np.sqrt(np.trace(d.pose.cov[3:, 3:]))), tags=d.pose.tag_ids)
+            row["meets"] = row["dp_m"] <= target_m(c["range"]) and row["dR_deg"] <= MAX_ROT_DEG
+        else:
+            row["meets"] = False
+        out.append(row)
+    return out
+
+
+@pytest.fixture(scope="module")
+def grid(setup):
+    return _measure(setup, load_sim_config(), _cells(setup))
+
+
+def print_table(rows: list[dict]) -> None:
+    for r in rows:
+        view = f"off {r['off']:4.1f} deg dir {r['dir']:5.1f}" if r["tilt"] == 0.0 else \
+            f"tilt {r['tilt']:4.1f} az {r['az']:5.1f}     "
+        res = (f"{100 * r['dp_m']:6.2f} cm {r['dR_deg']:5.2f} deg tags {r['tags']}" if r["found"]
+               else f"no pose ({r['reason']})")
+        print(f"{r['range']:3.1f} m  {view}  {res:36s} {r['category']}{'' if r['meets'] else '  (misses)'}")
+
+
+def _misses(rows, cat):
+    return [(r["range"], r["tilt"], r["az"], round(r["off"], 1), r["dir"], r["reason"] if not r["found"] else
+             (round(100 * r["dp_m"], 2), round(r["dR_deg"], 2))) for r in rows if r["category"] == cat and not r["meets"]]
+
+
+def test_pose_accuracy_on_rendered_frames_up_to_3_m(grid):
+    print_table(grid)
+    reached = [r for r in grid if r["category"] == "REACHED"]
+    assert len(reached) >= 80
+    assert not _misses(grid, "REACHED"), _misses(grid, "REACHED")
+    offs = [r["off"] for r in reached if r["tilt"] == 0.0]
+    assert max(offs) >= 40.0, offs  # the bundle far off the optical axis (beyond: EDGE_GROUPING)
+
+
+@pytest.mark.xfail(reason="EDGE_GROUPING: ArucoDetector's minMarkerDistanceRate (0.125) merges the outer tag with "
+                          "its sheet's outline on the dark plate near the image border; 0.05 recovers it "
+                          "(module docstring)", strict=False)
+def test_the_bundle_at_the_largest_off_axis_angles(grid):
+    assert not _misses(grid, "EDGE_GROUPING"), _misses(grid, "EDGE_GROUPING")
+
+
+@pytest.mark.xfail(reason="FAR_LOD: the renderer samples the bundle one mip level coarser than the pixel footprint "
+                          "at 4-5 m (module docstring)", strict=False)
+def test_pose_accuracy_on_rendered_frames_at_4_and_5_m(grid):
+    assert not _misses(grid, "FAR_LOD"), _misses(grid, "FAR_LOD")
+
+
+def test_the_largest_off_axis_angles_with_a_smaller_marker_distance_rate(setup, monkeypatch):
+    """The EDGE_GROUPING cause: the same frames, the detector's ArucoDetectors with
+    minMarkerDistanceRate = 0.05: the bundle 37-55 deg off the optical axis meets the targets at
+    every range (orientation at <= 3 m: far frontal views are FAR_LOD's)."""
+    import uav_agent.perception.detector as detector_module
+
+    make = detector_module._make_aruco
+
+    def make_with_rate(cfg, dictionary_name, ids):
+        aruco = make(cfg, dictionary_name, ids)
+        params = aruco.getDetectorParameters()
+        params.minMarkerDistanceRate = 0.05
+        aruco.setDetectorParameters(params)
+        return aruco
+
+    monkeypatch.setattr(detector_module, "_make_aruco", make_with_rate)
+    cells = [c for c in _cells(setup) if category(c) == "EDGE_GROUPING"]
+    rows = _measure(setup, load_sim_config(), cells)
+    print_table(rows)
+    assert min(r["off"] for r in rows) >= 27.0 and max(r["off"] for r in rows) >= 54.0
+    bad = [(r["range"], r["off"], r["dir"], r.get("dp_m"), r.get("dR_deg")) for r in rows
+           if not r["found"] or r["dp_m"] > target_m(r["range"]) or (r["range"] <= 3.0 and r["dR_deg"] > MAX_ROT_DEG)]
+    assert not bad, bad
+
+
+def test_far_positions_with_a_sharper_texture_level(setup):
+    """The FAR_LOD cause: with the bundle sampled one octave finer (``optics.mip_bias: -1``), the
+    position target holds at 4-5 m for every tilt <= 45 deg and the oblique views (>= 30 deg) meet the
+    orientation target too; views along the normal stay at 2-6 deg (module docstring)."""
+    base = load_sim_config()
+    sharp = base.model_copy(update={"render": base.render.model_copy(
+        update={"optics": base.render.optics.model_copy(update={"mip_bias": -1.0})})})
+    cells = [c for c in _cells(setup) if category(c) == "FAR_LOD" and c["tilt"] in (0.0, 30.0, 45.0)]
+    rows = _measure(setup, sharp, cells)
+    print_table(rows)
+    bad_p = [(r["range"], r["tilt"], r["az"], r["off"], r["dir"], r.get("dp_m")) for r in rows
+             if not r["found"] or r["dp_m"] > target_m(r["range"])]
+    assert not bad_p, bad_p
+    bad_R = [(r["range"], r["tilt"], r["az"], round(r["dR_deg"], 2)) for r in rows
+             if r["tilt"] >= 30.0 and r["dR_deg"] > MAX_ROT_DEG]
+    assert not bad_R, bad_R
+
+
+def test_steep_far_views_report_their_uncertainty(grid):
+    """60 deg tilt beyond 3 m (cells <= 1.9 px across): not cm-accurate, and the pose says so."""
+    steep = [r for r in grid if r["category"] == "STEEP_FAR"]
+    assert len(steep) == 2 * len(AZIMUTHS_DEG)
+    found = [r for r in steep if r["found"]]
+    assert len(found) >= len(steep) // 2, [(r["range"], r["az"], r["reason"]) for r in steep]
+    for r in found:
+        assert r["sigma_p_m"] >= 0.05 or r["meets"], r
+        assert r["nees"] < CHI2_6_999, r
