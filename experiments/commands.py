@@ -18,8 +18,10 @@ from experiments.cliopts import (ALL_METHODS, add_duration_option, add_executor_
 
 __all__ = ["register", "add_ugv_motion_option", "ALL_METHODS"]
 
-BENCH_SECTIONS = ("ipopt", "predictor", "ugv_link")
+BENCH_SECTIONS = ("ipopt", "predictor", "ugv_link", "tag_detect", "render", "estimator", "uav_loop")
 bench_steps = bounded(int, 2000, 10_000_000, name="integer in [2000, 10000000]")
+bench_samples = bounded(int, 10, 10_000_000, name="integer in [10, 10000000]")
+tags_steps = bounded(int, 100, 10_000_000, name="integer in [100, 10000000]")
 ipopt_steps = bounded(int, 1, 100_000, name="integer in [1, 100000]")
 
 
@@ -83,6 +85,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="closed-loop MPC steps to time (count >= 2000, default: 3000)")
     bench.add_argument("--ipopt-steps", type=ipopt_steps, default=200, metavar="N",
                        help="IPOPT steps to time (count, default: 200)")
+    bench.add_argument("--samples", type=bench_samples, default=1000, metavar="N",
+                       help="timed samples of tag_detect, render and estimator (count >= 10, default: 1000)")
+    bench.add_argument("--tags-steps", type=tags_steps, default=3000, metavar="N",
+                       help="controller steps of the tags closed loop behind uav_loop (count >= 100, default: 3000 = 30 s)")
     bench.add_argument("--skip", type=_bench_sections, default=[], metavar="S[,S...]",
                        help=f"sections to skip, comma-separated from {','.join(BENCH_SECTIONS)} (default: none)")
     bench.add_argument("--vehicle", type=config_file, default="vehicle.yaml", metavar="FILE",

@@ -24,6 +24,10 @@ rendered frame, as it is delivered, through ``f(t_s, frame) -> CameraFrame | Non
 the frame it returns reaches the pipeline (the same one, or an altered one: a covered lens, a
 corrupt buffer), None means the frame never arrives (a camera that stalls). Frames withheld this
 way are counted in the result's ``counters['sim_camera_frames_withheld']``.
+
+Recording hook (benches): ``run_trial(..., wrap_pipeline=w)`` calls ``w(pipeline)`` once before the
+trial and drives what it returns instead (a proxy that times or records the pipeline's calls and
+forwards them; ``experiments.bench`` times the UAV agent's control cycle this way).
 """
 
 from __future__ import annotations
@@ -282,6 +286,7 @@ def run_trial(
     perception: Perception | str = Perception.TRUTH,
     perception_setup=None,
     camera_fault: CameraFault | None = None,
+    wrap_pipeline: Callable[[UAVPipeline], UAVPipeline] | None = None,
 ) -> TrialResult:
     """Run one trial; see the module docstring. ``record=False`` keeps only the series the metrics
     use (see TrialResult) and skips the rest of the recording. ``progress(t_s)``, if given, is
@@ -289,7 +294,7 @@ def run_trial(
     ``perception``: 'truth' (the measurement model) or 'tags' (rendered frames, the detector and
     the estimator; ``perception_setup``: a ``uav_agent.perception.setup.PerceptionSetup``,
     default configs/perception.yaml's). ``camera_fault``: a fault on the rendered frames (tags
-    perception; see the module docstring)."""
+    perception; see the module docstring). ``wrap_pipeline``: the recording hook (module docstring)."""
     wall0 = time.perf_counter()
     reference = scenario.build_reference()
     ctrl = _as_controller(controller_factory_or_controller, reference)
@@ -299,6 +304,8 @@ def run_trial(
 
         perception_setup = load_perception()
     pipeline = build_pipeline(ctrl, vehicle, sim_cfg, perception, perception_setup)
+    if wrap_pipeline is not None:
+        pipeline = wrap_pipeline(pipeline)
     streams = scenario.streams()
     world = SimWorld(scenario, vehicle, sim_cfg, streams)
     if camera_fault is not None and perception is not Perception.TAGS:

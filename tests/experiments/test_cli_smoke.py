@@ -125,11 +125,27 @@ def test_sim_fly_prints_summary_and_writes_plot(tmp_path):
 
 
 def test_bench_json_has_the_figures():
-    r = copa("bench", "--json", "--steps", "2000", "--ipopt-steps", "3", "--skip", "ugv_link", timeout=400)
+    r = copa("bench", "--json", "--steps", "2000", "--ipopt-steps", "3", "--skip", "ugv_link", "--samples", "20",
+             "--tags-steps", "200", timeout=400)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    for key in ("mpc_step_ms", "ipopt_step_ms"):
-        assert out[key]["p50"] > 0 and out[key]["p99"] >= out[key]["p50"]
+    for key in ("mpc_step_ms", "ipopt_step_ms", "tag_detect_ms", "render_ms", "estimator_ms", "uav_loop_ms",
+                "uav_frame_ms"):
+        assert out[key]["p50"] > 0 and out[key]["p99"] >= out[key]["p50"], key
     assert out["mpc_step_ms"]["n"] >= 2000
-    assert out["sim_realtime_factor"] > 0
+    assert out["tag_detect_ms"]["n"] == out["render_ms"]["n"] == out["estimator_ms"]["n"] == 20
+    assert out["tag_detect_frame"]["size_px"] == [640, 480] and 27 in out["tag_detect_frame"]["tags_found"]
+    assert out["uav_loop_ms"]["n"] == 200 and out["uav_frame_ms"]["n"] >= 50  # 2 s of frames at 30 Hz
+    assert out["sim_realtime_factor"] > 0 and out["sim_realtime_factor_tags"] > 0
+    assert out["closed_loop_tags_outcome"] == "success"
     assert out["predictor_ms"]["p50"] > 0
+
+
+def test_bench_skips_the_new_sections():
+    r = copa("bench", "--json", "--steps", "2000", "--skip", "ipopt,predictor,ugv_link,tag_detect,render,estimator,uav_loop",
+             timeout=400)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert not set(out) & {"tag_detect_ms", "render_ms", "estimator_ms", "uav_loop_ms", "sim_realtime_factor_tags",
+                           "ipopt_step_ms", "predictor_ms", "ugv_link_ms"}
+    assert out["mpc_step_ms"]["n"] >= 2000
