@@ -1,14 +1,18 @@
-# UAV agent on its robot (install as /etc/copa/uav.yaml; see deploy/README.md). Same schema as
-# configs/uav.yaml (uav_agent/config.py); the link, the camera and the transport differ.
+# UAV agent on its robot (install as /etc/copa/uav.yaml; steps in deploy/README.md, section "The UAV").
+# Same schema as configs/uav.yaml (uav_agent/config.py); the link, the camera, the flight policy and
+# the transport differ. Relative file names resolve in this file's folder, then in configs/.
 robot_id: uav1
 ugv_id: ugv1
-vehicle_config: vehicle.yaml         # your airframe, camera FOV and gimbal (copy configs/vehicle.yaml here)
-perception_config: perception.yaml   # its calibration: your camera's file from OpenCV's calibration (deploy/README.md)
+vehicle_config: vehicle.yaml         # your airframe, camera (width/height = the calibration's) and gimbal limits
+perception_config: perception.yaml   # names the calibration (your camera's, from OpenCV: deploy/README.md) and bundle.yaml
 estimator_config: estimator.yaml
 camera:
   kind: video
   source: "0"                        # /dev/video0; or a GStreamer pipeline / RTSP URL
-  stamp_offset_s: 0.0                # exposure-to-delivery latency of your camera, if known
+  width_px: 640                      # request the size the calibration was made at (the agent refuses others)
+  height_px: 480
+  fps: 30.0
+  stamp_offset_s: 0.0                # exposure-to-delivery latency of your camera, if known (s)
 control:
   rate_hz: 100.0
   method: copa
@@ -16,15 +20,26 @@ control:
 predictor:
   kind: tcn                          # or your own: model: /etc/copa/tcn.npz (copa predictor train / export)
 link:
-  connection: serial:/dev/ttyTHS1:921600   # Jetson UART to the Pixhawk's TELEM2 (MAV_1_CONFIG, onboard mode)
-  gimbal: {kind: mavlink_v2, take_control: true}
+  connection: serial:/dev/ttyTHS1:921600   # Jetson UART to the Pixhawk's TELEM2 (MAV_1_CONFIG = TELEM 2, MAV_1_MODE = Onboard)
+  gimbal: {kind: mavlink_v2, take_control: true}   # PX4 as gimbal manager (MNT_MODE_IN = 4); or kind: servo
   signing:
-    key_file: /etc/copa/mavlink.key  # 32 bytes, mode 0600; the same key on the autopilot
+    key_file: /etc/copa/mavlink.key  # 32 bytes, mode 0600, owned by copa; the same key on the autopilot
+    timestamp_file: /var/lib/copa/mavlink.timestamp   # writable (the unit's StateDirectory); /etc/copa is read-only
 flight:
-  arm: true                          # --no-arm: a person arms and switches to OFFBOARD
-  require_tag_before_arm: true       # place the UAV where its camera sees the bundle before arming
-  takeoff_height_m: null
-  prestream_s: 1.5
+  # false: a person arms, takes off and switches to OFFBOARD (RC or ground station); the agent
+  # streams setpoints once it sees the bundle, follows while the vehicle is in OFFBOARD and waits
+  # again when the pilot takes it back. This is the policy for a service started at boot: with
+  # true the agent arms and takes off by itself as soon as it sees the bundle -- after every boot
+  # and every restart of the service. Set true only for a service you start by hand per flight.
+  arm: false
+  heartbeat_timeout_s: 60.0          # the autopilot may boot after the companion computer
+  require_tag_before_arm: true       # arm: true only: place the UAV where its camera sees the bundle first
+  tag_timeout_s: 36000.0             # wait (up to 10 h) for a first detection: the pilot flies it into view
+  takeoff_height_m: null             # the reference's height
+  prestream_s: 1.5                   # PX4 needs a setpoint stream before OFFBOARD (>= 1 s)
+  land_on_exit: true                 # SIGTERM (systemctl stop/restart) while flying: send AUTO.LAND before exiting
+failsafe:
+  max_offboard_loss_timeout_s: 1.0   # refuse to fly with COM_OF_LOSS_T above this (s)
 transport:
   fleet: default
   mode: peer
@@ -34,4 +49,4 @@ transport:
   security:
     enabled: true
     pki_dir: /etc/copa/pki           # ca.pem, acl.json, uav-<robot_id>.pem/.key from `copa deploy certs`
-    identity: null
+    identity: null                   # uav/<robot_id>

@@ -11,6 +11,12 @@ from a test PKI before it fails):
 - a calibration that is missing, does not parse, or whose image size differs from the vehicle's
   camera -> exit 2 (CONFIG_ERROR), one line naming the file or the sizes.
 
+The robot's files (deploy/): ``uav-robot.yaml`` loads and, run here, stops at its first missing
+robot file in one line; ``systemd/copa-uav.service`` passes ``systemd-analyze verify`` (but for the
+robot's executable) and restarts only on the start-up failures 3 and 4; the camera calibration
+script of deploy/README.md recovers the simulated camera's calibration from synthetic chessboard
+pictures taken through it.
+
 PX4's rules, with the three processes on loopback (``experiments.loopback.LoopbackFlight``, the UGV
 parked: ``configs/scenarios/parked.yaml``). Between the vehicle and the agent sits ``SetpointRelay``
 (this file): a UDP relay that forwards every MAVLink frame both ways, except the agent's
@@ -39,6 +45,7 @@ import signal
 import socket
 import struct
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -151,6 +158,123 @@ def test_a_missing_unparsable_or_mismatched_calibration(pki, tmp_path):
                                                                                 "image_height: 720"))
     r = copa_uav(pki, "--duration", "5", config=str(_perception_with(tmp_path, str(hd))))
     assert_one_line_error(r, 2, "(1280, 720)", "(640, 480)")
+
+
+# ---------------------------------------------------------------------------------------------- deploy/
+
+
+DEPLOY = Path(REPO_ROOT) / "deploy"
+
+
+def test_the_robot_config_loads_and_stops_at_the_first_missing_robot_file():
+    from uav_agent.config import load_agent_config
+
+    cfg = load_agent_config(DEPLOY / "uav-robot.yaml")
+    assert cfg.flight.arm is False and cfg.flight.land_on_exit  # a service started at boot never arms by itself
+    assert cfg.link.spec.scheme == "serial" and cfg.link.signing is not None
+    assert str(cfg.link.signing.timestamp_file).startswith("/var/lib/copa/")  # the unit's StateDirectory
+    cam = cfg.vehicle().camera
+    assert (cfg.camera.width_px, cfg.camera.height_px) == (cam.width_px, cam.height_px)  # the calibrated size
+    r = subprocess.run(copa_command() + ["uav", "--config", str(DEPLOY / "uav-robot.yaml"), "--duration", "1"],
+                       cwd=REPO_ROOT, capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+    assert_one_line_error(r, 2, "/etc/copa/")
+
+
+def _unit(path: Path) -> dict[str, str]:
+    out = {}
+    for line in path.read_text().splitlines():
+        if "=" in line and not line.lstrip().startswith(("#", "[")):
+            k, v = line.split("=", 1)
+            out[k.strip()] = v.strip()
+    return out
+
+
+def test_the_uav_unit_runs_the_robot_config_and_restarts_only_before_a_flight(tmp_path):
+    import shutil
+
+    unit = DEPLOY / "systemd" / "copa-uav.service"
+    u = _unit(unit)
+    assert u["ExecStart"] == "/opt/copa/.venv/bin/copa uav --config /etc/copa/uav.yaml"
+    assert u["Restart"] == "on-failure" and u["KillSignal"] == "SIGTERM"
+    prevented = set(u["RestartPreventExitStatus"].split())
+    assert {"1", "2", "5", "SIGKILL"} <= prevented and not {"3", "4"} & prevented
+    assert "/etc/copa" in u["ReadOnlyPaths"] and u["StateDirectory"] == "copa"
+    if shutil.which("systemd-analyze") is None:
+        pytest.skip("systemd-analyze not installed")
+    copy = tmp_path / unit.name
+    copy.write_text(unit.read_text())
+    r = subprocess.run(["systemd-analyze", "verify", str(copy)], capture_output=True, text=True, timeout=60)
+    problems = [ln for ln in (r.stdout + r.stderr).splitlines()
+                if ln.strip() and "/opt/copa/.venv/bin/copa is not executable" not in ln]
+    assert not problems, problems
+
+
+def _readme_calibration_script() -> str:
+    text = (DEPLOY / "README.md").read_text()
+    block = text.split("<!-- calibrate.py: begin -->", 1)[1].split("<!-- calibrate.py: end -->", 1)[0]
+    code = block.split("```python", 1)[1].split("```", 1)[0]
+    return "\n".join(line[3:] if line.startswith("   ") else line for line in code.splitlines())
+
+
+def _chessboard_pictures(folder: Path, calib, n: int = 14, cols: int = 9, rows: int = 6, square_m: float = 0.025):
+    """Pictures of a chessboard (cols x rows inner corners) through ``calib`` (its lens distortion),
+    at 0.25-0.6 m and tilted, with a little noise: what step 2 of the procedure takes."""
+    import cv2
+    import numpy as np
+
+    S = 60  # texture px per square
+    tex = np.full(((rows + 3) * S, (cols + 3) * S), 255, np.float32)
+    for i in range(cols + 1):
+        for j in range(rows + 1):
+            if (i + j) % 2 == 0:
+                tex[(j + 1) * S:(j + 2) * S, (i + 1) * S:(i + 2) * S] = 0
+    w, h = calib.size
+    ss = 2  # supersampled, then box-filtered: edges integrated over each pixel as a sensor does
+    u, v = np.meshgrid((np.arange(w * ss) - (ss - 1) / 2) / ss, (np.arange(h * ss) - (ss - 1) / 2) / ss)
+    xy = calib.undistort_normalized(np.stack([u.ravel(), v.ravel()], 1))
+    rays = np.column_stack([xy, np.ones(len(xy))])
+    rng = np.random.default_rng(0)
+    centre_B = np.array([(cols - 1) / 2 * square_m, (rows - 1) / 2 * square_m, 0.0])
+    aims = [(u_, v_) for u_ in (0.2, 0.5, 0.8) for v_ in (0.2, 0.5, 0.8)]  # the whole image, corners included
+    for k in range(n):
+        R = cv2.Rodrigues(rng.normal(0.0, 0.3, 3))[0]
+        a_u, a_v = aims[k % len(aims)]
+        ray = np.append(calib.undistort_normalized(np.array([[a_u * w, a_v * h]]))[0], 1.0)
+        t = ray * rng.uniform(0.3, 0.45) - R @ centre_B  # the board's centre on that ray
+        m = rays @ np.linalg.inv(np.column_stack([R[:, 0], R[:, 1], t])).T  # board-plane point of each pixel
+        X, Y = m[:, 0] / m[:, 2], m[:, 1] / m[:, 2]
+        mx = ((X / square_m + 2.0) * S - 0.5).reshape(h * ss, w * ss).astype(np.float32)
+        my = ((Y / square_m + 2.0) * S - 0.5).reshape(h * ss, w * ss).astype(np.float32)
+        fine = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderValue=128.0)
+        img = cv2.resize(fine, (w, h), interpolation=cv2.INTER_AREA) + rng.normal(0.0, 2.0, (h, w))
+        cv2.imwrite(str(folder / f"view_{k:02d}.png"), np.clip(img, 0, 255).astype(np.uint8))
+
+
+def test_the_readme_calibration_procedure_recovers_the_simulated_camera(tmp_path):
+    import numpy as np
+
+    from common.camera import DEFAULT_CALIBRATION, load_calibration
+
+    truth = load_calibration(DEFAULT_CALIBRATION)
+    pics = tmp_path / "calib"
+    pics.mkdir()
+    _chessboard_pictures(pics, truth)
+    script = tmp_path / "calibrate.py"
+    script.write_text(_readme_calibration_script())
+    out = tmp_path / "camera.yaml"
+    r = subprocess.run([sys.executable, str(script), str(pics / "*.png"), str(out), "9", "6", "0.025"], cwd=REPO_ROOT,
+                       capture_output=True, text=True, timeout=RUN_TIMEOUT_S,
+                       env=dict(os.environ, PYTHONPATH=str(REPO_ROOT)))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "RMS reprojection error" in r.stdout
+    got = load_calibration(out)  # the agent's reader
+    assert got.size == truth.size
+    assert np.allclose([got.fx_px, got.fy_px], [truth.fx_px, truth.fy_px], rtol=0.01), (got.K, truth.K)
+    assert np.allclose([got.cx_px, got.cy_px], [truth.cx_px, truth.cy_px], atol=2.0), (got.K, truth.K)
+    # the lens model agrees over the field the pictures covered (the agent's own undistortion)
+    pts = np.array([[80.0, 60.0], [560.0, 420.0], [560.0, 60.0], [80.0, 420.0], [320.0, 240.0]])
+    err_px = np.abs(got.undistort_normalized(pts) - truth.undistort_normalized(pts)).max() * truth.fx_px
+    assert err_px < 1.0, err_px
 
 
 # ---------------------------------------------------------------------------------------------- PX4 rules
