@@ -104,6 +104,8 @@ class SimVehicleNode:
         limit = max(1, int(MAX_CATCH_UP_S / self.dt))
         if due > limit:
             self._t0 += (due - 1) * self.dt
+            # the wall-clock stamps (camera frames, truth) follow: t_sim slows, its stamps stay real time
+            self.vehicle.t0_wall_s += (due - 1) * self.dt
             self.reanchored += 1
             log.warning("sim vehicle fell %.2f s behind real time: re-anchored", due * self.dt)
             due = 1
