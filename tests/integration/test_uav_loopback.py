@@ -24,6 +24,7 @@ setpoint gap and loop overruns, the vehicle's overruns and real-time re-anchors,
 from __future__ import annotations
 
 import collections
+import os
 import re
 import time
 from pathlib import Path
@@ -101,11 +102,28 @@ def _rrd_rows(path: Path) -> tuple[collections.Counter, set, list, list]:
     return rows, static, reader.recordings(), reader.blueprints()
 
 
-def _diagnosis(flight: LoopbackFlight, summary: dict, statuses: list) -> str:
+def _cpu_s(pid: int) -> float | None:
+    """CPU seconds (user + system) a running process has used so far (Linux /proc), None if gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _runqueue_wait_s(pid: int) -> float | None:
+    """Seconds a process's threads have waited for a CPU while runnable (Linux schedstat), None if gone."""
+    try:
+        return sum(int((t / "schedstat").read_text().split()[1]) for t in Path(f"/proc/{pid}/task").iterdir()) * 1e-9
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _diagnosis(flight: LoopbackFlight, summary: dict, statuses: list, machine: dict) -> str:
     """What separates a loaded machine from an agent fault (for assertion messages)."""
     c = statuses[-1].counters if statuses else {}
     keep = ("setpoint_max_gap_ms", "overruns", "setpoints", "pipeline_detections", "pipeline_frames",
-            "camera_dropped", "estimator_resets", "estimator_tag_gated", "pipeline_envelope_violations",
+            "camera_dropped", "estimator_resets", "estimator_tag_gated", "estimator_too_old", "pipeline_envelope_violations",
             "pipeline_nonfinite_setpoints")
     agent = {k: c[k] for k in keep if k in c}
     vlog = flight.log("vehicle")
@@ -114,6 +132,7 @@ def _diagnosis(flight: LoopbackFlight, summary: dict, statuses: list) -> str:
     return (f"\nsummary: { {k: summary.get(k) for k in ('status', 'duration_s', 'rmse_m', 'visibility_rate', 'setpoint_max_gap_ms', 'loop_ms', 'mpc_step_ms', 'tag_detect_ms', 'modes')} }"
             f"\nagent counters (its send-side setpoint gap, its loop overruns): {agent}"
             f"\nvehicle: {done[-1] if done else 'no final line'}; fell behind real time {behind or 'never'}"
+            f"\nmachine: {machine}"
             f"\nlogs: {flight.log_dir}")
 
 
@@ -127,21 +146,33 @@ def flown(tmp_path_factory):
     t0 = time.monotonic()
     followed = False
     alive_at_end = {}
+    machine = {"cores": os.cpu_count(), "load_1min_start": os.getloadavg()[0]}
     try:
         flight.start()
         followed = flight.wait_phase("follow", START_TIMEOUT_S)
         if followed:
-            t_end = time.monotonic() + FOLLOW_S
+            cpu0 = {n: _cpu_s(p.pid) for n, p in flight.procs.items()}
+            wait0 = {n: _runqueue_wait_s(p.pid) for n, p in flight.procs.items()}
+            t_follow = time.monotonic()
+            t_end = t_follow + FOLLOW_S
             while time.monotonic() < t_end and all(flight.alive(n) for n in flight.procs):
                 time.sleep(0.1)
+            cpu1 = {n: _cpu_s(p.pid) for n, p in flight.procs.items()}
+            wait1 = {n: _runqueue_wait_s(p.pid) for n, p in flight.procs.items()}
+            span = time.monotonic() - t_follow
+            machine["cores_used_while_following"] = {  # CPU s per wall s of each process
+                n: round((cpu1[n] - cpu0[n]) / span, 2) for n in cpu0 if cpu0[n] is not None and cpu1[n] is not None}
+            machine["runqueue_wait_s_per_s"] = {  # time its threads were runnable but got no CPU
+                n: round((wait1[n] - wait0[n]) / span, 2) for n in wait0 if wait0[n] is not None and wait1[n] is not None}
         alive_at_end = {n: flight.alive(n) for n in flight.procs}
+        machine["load_1min_end"] = os.getloadavg()[0]
     finally:
         codes = flight.stop()
     truth, estimates, statuses = flight.obs.snapshot()
     summary = score(truth, estimates)
     yield {"flight": flight, "followed": followed, "codes": codes, "alive_at_end": alive_at_end, "summary": summary,
            "statuses": statuses, "rrd_dir": rrd_dir, "env": env, "out": out, "wall_s": time.monotonic() - t0,
-           "diagnosis": _diagnosis(flight, summary, statuses)}
+           "diagnosis": _diagnosis(flight, summary, statuses, machine)}
 
 
 def test_the_agent_follows_on_rendered_frames(flown):
