@@ -475,7 +475,9 @@ def test_a_stalled_stream_makes_the_vehicle_leave_offboard_and_the_agent_stops_a
         i = modes.index("OFFBOARD")
         assert modes[i + 1:] == ["AUTO.LOITER", "AUTO.LAND"], f.why()
         assert not f.truth().armed and f.truth().p_B_in_W[2] < 0.1, f.why()
-        assert f.agent_phases()[-2:] == ["landing", "landed"], f.why()
+        phases = f.agent_phases()
+        assert phases[phases.index("follow"):][:2] == ["follow", "landing"], f.why()
+        assert log.rstrip().count("flight: landed") == 1, f.why()  # it waited for the touchdown, then ended
 
 
 @pytest.mark.slow
