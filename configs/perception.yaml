@@ -22,6 +22,14 @@ detector:
   edge_min_cell_px: 1.6            # narrower cells across an edge (far, foreshortened): keep the detector's corners
   nested_min_side_px: 16.0         # look inside a tag for its nested tag only when that would be this large
   nested_roi_side_px: 80.0         # ... in a region scaled so the nested tag spans 80 px (10 px per cell)
+  min_marker_distance_rate: 0.05   # OpenCV's 0.125 merged the outer tag with its sheet's outline on the dark deck
+                                   # near the image border (tests/perception/test_rendered_accuracy.py)
+  track: true                      # search the previous frame's tags around where they were: on rendered
+                                   # frames the full-frame candidate search over the ground is most of the cost
+  track_margin_tags: 0.5           # tracked region: previous quiet zone + 0.5 tag sides + 24 px (motion at 30 Hz)
+  track_margin_px: 24.0
+  track_max_gap_s: 0.2             # only a frame that follows the last one (next seq, within 0.2 s) is tracked
+  full_frame_every: 15             # and a full-frame search at least every 0.5 s (another tag, another level)
 pose:
   min_corners: 4
   min_tag_side_px: 16.0            # tags smaller than this (2 px per cell) stay out of the PnP

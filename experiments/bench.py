@@ -10,7 +10,10 @@ Sections (``--skip`` takes their names; the process is pinned to one core throug
   corners, PnP, covariance) on ONE frame of the simulator's renderer at 640x480 set up from the
   agent's own perception files (its calibration with the lens distortion, its bundle): the bundle
   2.5 m away, 30 deg off its normal, 15 deg off the optical axis, noise, PSF and motion blur on
-  (``uav_agent.perception.bench.BENCH_POSE``); ``tag_detect_frame`` says what the frame shows;
+  (``uav_agent.perception.bench.BENCH_POSE``): every run a cold frame (the whole-frame search);
+  ``tag_detect_stream_ms`` the same frame as a camera stream at the simulator's frame rate (each
+  frame follows the last: the tracked search around the previous tags, ``detector.track``, with a
+  whole-frame search every ``full_frame_every`` frames); ``tag_detect_frame`` says what it shows;
 - ``render``: ``render_ms`` {p50, p99} of ``CameraRenderer.render`` over a 30 Hz following
   sequence 1-5 m from the UGV (``sim.render.bench.bench_render``);
 - ``estimator``: ``estimator_ms`` {p50, p99} of one predict + one tag update at 100 Hz
@@ -197,6 +200,7 @@ def rendered_bench_frame(sim_path: str = "sim.yaml", seed: int = 0):
 
 def bench_tag_detect_rendered(n: int, sim_path: str) -> dict:
     """tag_detect_ms on the rendered bench frame, and what the detector found in it."""
+    from sim.config import load_sim_config
     from uav_agent.perception.bench import bench_tag_detect
     from uav_agent.perception.detector import BundleDetector
     from uav_agent.perception.types import CameraFrame
@@ -208,7 +212,9 @@ def bench_tag_detect_rendered(n: int, sim_path: str) -> dict:
     if det.pose is None:  # timing a frame the detector cannot use would time the wrong path
         raise RuntimeError(f"the rendered bench frame shows no bundle pose ({det.reason})")
     timing = bench_tag_detect(n, frame=frame, bundle=setup.bundle, calib=setup.calibration, cfg=setup.config)
-    return {"tag_detect_ms": timing, "tag_detect_frame": desc}
+    stream = bench_tag_detect(n, frame=frame, bundle=setup.bundle, calib=setup.calibration, cfg=setup.config,
+                              stream_rate_hz=load_sim_config(sim_path).render.rate_hz)
+    return {"tag_detect_ms": timing, "tag_detect_stream_ms": stream, "tag_detect_frame": desc}
 
 
 def run_bench(args) -> int:

@@ -20,14 +20,13 @@ What holds and what does not (measured on this machine, see ``print_table``):
 
 - REACHED: every cell up to 3 m outside the two artefacts below meets the targets (mm and tenths of
   a degree, typically);
-- EDGE_GROUPING (xfail): the bundle at the largest off-axis angle (37-55 deg at 1-5 m; its quiet
-  zone a few px from the image border), most often toward the image's left/right edge: OpenCV's
-  ArucoDetector (minMarkerDistanceRate, default 0.125) merges the outer tag's candidate with the
-  outline of its white sheet on the UGV's dark plate and the outer tag is lost (1 m: only the
-  middle tag is found, orientation 1.4-3.3 deg; 2-5 m: no pose). With minMarkerDistanceRate = 0.05
-  (as tests/sim/render/test_render_detection.py sets it) every one of these cells meets the
-  targets (``test_the_largest_off_axis_angles_with_a_smaller_marker_distance_rate``). A detector
-  setting, not physics.
+- EDGE_GROUPING: the bundle at the largest off-axis angle (37-55 deg at 1-5 m; its quiet zone a
+  few px from the image border), most often toward the image's left/right edge: with OpenCV's
+  default minMarkerDistanceRate (0.125) ArucoDetector merged the outer tag's candidate with the
+  outline of its white sheet on the UGV's dark plate and lost the outer tag (1 m: only the middle
+  tag, orientation 1.4-3.3 deg; 2-5 m: no pose). configs/perception.yaml sets
+  ``detector.min_marker_distance_rate: 0.05``: every one of these cells meets the position target
+  and, up to 3 m, the orientation target (at 5 m, 43 deg off-axis: 2.1 deg, FAR_LOD's cause).
 - FAR_LOD (xfail): at 4-5 m the renderer samples the bundle texture from a mip level one octave
   coarser than the pixel footprint (``RenderInfo.ugv_level`` 5 at 5 m: 3.2 cm texels for 2.1 cm
   pixels), blurring the print beyond the sensor's PSF; the edge fit then often fails and the pose
@@ -198,42 +197,20 @@ def test_pose_accuracy_on_rendered_frames_up_to_3_m(grid):
     assert max(offs) >= 40.0, offs  # the bundle far off the optical axis (beyond: EDGE_GROUPING)
 
 
-@pytest.mark.xfail(reason="EDGE_GROUPING: ArucoDetector's minMarkerDistanceRate (0.125) merges the outer tag with "
-                          "its sheet's outline on the dark plate near the image border; 0.05 recovers it "
-                          "(module docstring)", strict=False)
 def test_the_bundle_at_the_largest_off_axis_angles(grid):
-    assert not _misses(grid, "EDGE_GROUPING"), _misses(grid, "EDGE_GROUPING")
+    """EDGE_GROUPING: the bundle 37-55 deg off the optical axis meets the position target at every
+    range and the orientation target up to 3 m (beyond: FAR_LOD's texture level)."""
+    rows = [r for r in grid if r["category"] == "EDGE_GROUPING"]
+    assert len(rows) >= 15 and max(r["off"] for r in rows) >= 54.0
+    bad = [(r["range"], r["off"], r["dir"], r.get("dp_m"), r.get("dR_deg")) for r in rows
+           if not r["found"] or r["dp_m"] > target_m(r["range"]) or (r["range"] <= 3.0 and r["dR_deg"] > MAX_ROT_DEG)]
+    assert not bad, bad
 
 
 @pytest.mark.xfail(reason="FAR_LOD: the renderer samples the bundle one mip level coarser than the pixel footprint "
                           "at 4-5 m (module docstring)", strict=False)
 def test_pose_accuracy_on_rendered_frames_at_4_and_5_m(grid):
     assert not _misses(grid, "FAR_LOD"), _misses(grid, "FAR_LOD")
-
-
-def test_the_largest_off_axis_angles_with_a_smaller_marker_distance_rate(setup, monkeypatch):
-    """The EDGE_GROUPING cause: the same frames, the detector's ArucoDetectors with
-    minMarkerDistanceRate = 0.05: the bundle 37-55 deg off the optical axis meets the targets at
-    every range (orientation at <= 3 m: far frontal views are FAR_LOD's)."""
-    import uav_agent.perception.detector as detector_module
-
-    make = detector_module._make_aruco
-
-    def make_with_rate(cfg, dictionary_name, ids):
-        aruco = make(cfg, dictionary_name, ids)
-        params = aruco.getDetectorParameters()
-        params.minMarkerDistanceRate = 0.05
-        aruco.setDetectorParameters(params)
-        return aruco
-
-    monkeypatch.setattr(detector_module, "_make_aruco", make_with_rate)
-    cells = [c for c in _cells(setup) if category(c) == "EDGE_GROUPING"]
-    rows = _measure(setup, load_sim_config(), cells)
-    print_table(rows)
-    assert min(r["off"] for r in rows) >= 27.0 and max(r["off"] for r in rows) >= 54.0
-    bad = [(r["range"], r["off"], r["dir"], r.get("dp_m"), r.get("dR_deg")) for r in rows
-           if not r["found"] or r["dp_m"] > target_m(r["range"]) or (r["range"] <= 3.0 and r["dR_deg"] > MAX_ROT_DEG)]
-    assert not bad, bad
 
 
 def test_far_positions_with_a_sharper_texture_level(setup):

@@ -292,3 +292,34 @@ def test_a_bundle_of_disjoint_tags(calib, rot_err_deg):
     assert np.linalg.norm(d.pose.p_N_in_C - p) < 0.005 and rot_err_deg(d.pose.R_C_N, R) < 0.5
     assert bundle_corners_in_N(b).shape == (16, 3)
     assert math.isfinite(d.pose.reprojection_error_px)
+
+
+def test_a_stream_is_tracked_and_tracking_finds_what_a_full_search_finds(bundle, calib, view):
+    """Consecutive frames (seq + 1, within track_max_gap_s) are searched around the last tags; on a
+    moving view the tracked pose equals a cold detector's to the tracking's own resolution, and a
+    frame out of sequence, a long gap or a lost bundle falls back to the whole-frame search."""
+    cfg = PerceptionConfig()
+    tracked, cold = BundleDetector(bundle, calib, cfg), BundleDetector(bundle, calib, cfg)
+    rate_hz = 30.0
+    for i in range(12):
+        img, R, p = view(2.0 - 0.05 * i, 20 + i, 30 + 2 * i, 5 + 0.5 * i, 40, seed=i)
+        a = tracked.detect(CameraFrame(stamp_s=i / rate_hz, image=img, seq=i + 1))
+        b = cold.detect(CameraFrame(stamp_s=0.0, image=img, seq=0))
+        assert a.pose is not None and b.pose is not None, (a.reason, b.reason)
+        assert a.pose.tag_ids == b.pose.tag_ids
+        np.testing.assert_allclose(a.pose.p_N_in_C, b.pose.p_N_in_C, atol=2e-3)
+        assert np.linalg.norm(a.pose.p_N_in_C - p) < 0.02
+    assert tracked.counters["tracked_frames"] >= 12 - 1 - 12 // cfg.detector.full_frame_every - 1
+    assert cold.counters["tracked_frames"] == 0  # seq 0 again and again is not a stream
+    n = tracked.counters["tracked_frames"]
+    img, _, _ = view(1.8, 20, 30)
+    tracked.detect(CameraFrame(stamp_s=12 / rate_hz, image=img, seq=20))  # frames dropped: no tracking
+    tracked.detect(CameraFrame(stamp_s=10.0, image=img, seq=21))  # a long gap: no tracking
+    assert tracked.counters["tracked_frames"] == n
+    # the bundle gone from where it was: the track is lost, the whole frame finds it elsewhere
+    tracked.detect(CameraFrame(stamp_s=10.0 + 1 / rate_hz, image=img, seq=22))
+    moved, _, p = view(1.8, 20, 30, 25, 200)
+    lost = tracked.counters["track_lost"]
+    d = tracked.detect(CameraFrame(stamp_s=10.0 + 2 / rate_hz, image=moved, seq=23))
+    assert tracked.counters["track_lost"] == lost + 1
+    assert d.pose is not None and np.linalg.norm(d.pose.p_N_in_C - p) < 0.02

@@ -38,8 +38,11 @@ def bench_frame(bundle=None, calib=None, seed: int = 0) -> np.ndarray:
 
 
 def bench_tag_detect(n: int = 1000, frame: np.ndarray | None = None, bundle=None, calib=None,
-                     cfg: PerceptionConfig | None = None, warmup: int = 20) -> dict:
-    """p50 / p99 (ms) of ``BundleDetector.detect`` (tags, corners, PnP, covariance) over n runs."""
+                     cfg: PerceptionConfig | None = None, warmup: int = 20, stream_rate_hz: float | None = None) -> dict:
+    """p50 / p99 (ms) of ``BundleDetector.detect`` (tags, corners, PnP, covariance) over n runs.
+
+    stream_rate_hz None: every run is a cold frame (seq 0, the whole-frame search); a rate (Hz): the
+    runs are consecutive frames of a camera at that rate (the tracked search around the last tags)."""
     import cv2
 
     if n <= 0:
@@ -56,12 +59,16 @@ def bench_tag_detect(n: int = 1000, frame: np.ndarray | None = None, bundle=None
     pin_to_one_core()
     cv2.setNumThreads(1)
     try:
-        for _ in range(warmup):
-            detector.detect_image(frame)
+        def frame_args(i: int) -> tuple[float, int]:
+            return (0.0, 0) if stream_rate_hz is None else (i / stream_rate_hz, i + 1)
+
+        for i in range(warmup):
+            detector.detect_image(frame, *frame_args(i))
         samples = np.empty(n)
         for i in range(n):
+            stamp_s, seq = frame_args(warmup + i)
             t0 = time.perf_counter()
-            detector.detect_image(frame)
+            detector.detect_image(frame, stamp_s, seq)
             samples[i] = (time.perf_counter() - t0) * 1e3
     finally:
         cv2.setNumThreads(threads)

@@ -56,6 +56,24 @@ class TagDetectorConfig(StrictModel):
     nested_roi_side_px: float = Field(
         80.0, ge=16.0, le=1000.0, allow_inf_nan=False,
         description="the region searched for a nested tag is scaled so the tag spans this (px)")
+    min_marker_distance_rate: float = Field(
+        0.05, gt=0.0, le=1.0, allow_inf_nan=False,
+        description="OpenCV's minMarkerDistanceRate: candidates closer than this fraction of their perimeter are "
+                    "merged (OpenCV's 0.125 merged the outer tag with its white sheet's outline on a dark deck)")
+    track: bool = Field(
+        True, description="look for the previous frame's tags around where they were first (a small region "
+                          "instead of the whole frame: the full-frame candidate search on a textured ground is "
+                          "most of the cost); the whole frame when that fails and every full_frame_every frames")
+    track_margin_tags: float = Field(
+        0.5, ge=0.0, le=10.0, allow_inf_nan=False,
+        description="the tracked region reaches this many tag sides beyond the previous quiet zone (motion)")
+    track_margin_px: float = Field(24.0, ge=0.0, le=1000.0, allow_inf_nan=False,
+                                   description="... plus this many pixels")
+    track_max_gap_s: float = Field(0.2, gt=0.0, le=10.0, allow_inf_nan=False,
+                                   description="a frame continues the stream (is tracked) within this of the last")
+    full_frame_every: int = Field(
+        15, ge=1, le=10000, description="a full-frame search at least every this many frames (other tags, "
+                                        "another level taking over): 0.5 s at 30 Hz")
 
     @model_validator(mode="after")
     def _window_order(self) -> "TagDetectorConfig":

@@ -113,13 +113,15 @@ def _make_aruco(cfg: TagDetectorConfig, dictionary_name: str, ids: list[int]):
     params.minMarkerPerimeterRate = cfg.min_marker_perimeter_rate
     params.errorCorrectionRate = cfg.error_correction_rate
     params.minDistanceToBorder = cfg.min_distance_to_border_px
+    params.minMarkerDistanceRate = cfg.min_marker_distance_rate
     base = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary_name))
     dictionary = cv2.aruco.Dictionary(base.bytesList[list(ids)], base.markerSize, base.maxCorrectionBits)
     return cv2.aruco.ArucoDetector(dictionary, params)
 
 
 class BundleDetector:
-    """Detects the bundle in frames of one calibrated camera; stateful only in its counters."""
+    """Detects the bundle in frames of one calibrated camera; stateful only in its counters and
+    the previous frame's tags (``detector.track``: searched around where they were first)."""
 
     def __init__(self, bundle: BundleConfig, calib: CameraCalibration, cfg: PerceptionConfig | None = None):
         import cv2
@@ -156,13 +158,39 @@ class BundleDetector:
                                   profile_half_cells=dc.edge_profile_half_cells, max_shift_cells=dc.edge_max_shift_cells,
                                   min_cell_px=dc.edge_min_cell_px)
         self.counters: collections.Counter[str] = collections.Counter()
+        self._previous: dict[int, np.ndarray] = {}  # the last frame's tags (tracking, ``_track``)
+        self._prev_frame: tuple[int, float] | None = None  # its (seq, stamp_s)
+        self._frames_since_full = 0
 
     # ------------------------------------------------------------------ tags
     def detect_tags(self, gray: np.ndarray) -> dict[int, np.ndarray]:
         """Bundle tags in a mono8 image: id -> (4, 2) float64 corners (distorted px, TL TR BR BL)."""
         return self._detect_tags(gray)[0]
 
-    def _detect_tags(self, gray: np.ndarray) -> tuple[dict[int, np.ndarray], set[int]]:
+    def _track(self, gray: np.ndarray, stream: bool) -> tuple[dict[int, np.ndarray], int] | None:
+        """The previous frame's tags of its top found level, looked for around where they were
+        (``track``; only within a stream: the frame follows the previous one); (found, level) or
+        None to search the whole frame."""
+        dc = self.cfg.detector
+        prev, self._frames_since_full = self._previous, self._frames_since_full + 1
+        if not dc.track or not stream or not prev or self._frames_since_full >= dc.full_frame_every:
+            return None
+        k = min(self._level_of[i] for i in prev)
+        found: dict[int, np.ndarray] = {}
+        for i, c in prev.items():
+            if self._level_of[i] != k:
+                continue
+            centre = c.mean(axis=0)
+            side = tag_side_px(c)
+            grow = 1.0 + 2.0 * QUIET_CELLS / 8.0 + 2.0 * dc.track_margin_tags + 2.0 * dc.track_margin_px / max(side, 1.0)
+            self._find_in_region(gray, i, c, centre + (c - centre) * grow, found, rescale=False)
+        if not found:
+            self.counters["track_lost"] += 1
+            return None
+        self.counters["tracked_frames"] += 1
+        return found, k
+
+    def _detect_tags(self, gray: np.ndarray, stream: bool = False) -> tuple[dict[int, np.ndarray], set[int]]:
         """(tags as ``detect_tags``, ids whose edge refinement failed).
 
         Top-down through the nesting levels: a full-frame pass looks for the top-level tags only
@@ -172,11 +200,15 @@ class BundleDetector:
         level at half resolution)."""
         import cv2
 
-        found: dict[int, np.ndarray] = {}
         depth = len(self._level_ids)
-        start = depth
+        tracked = self._track(gray, stream)
+        if tracked is not None:
+            found, start = tracked
+        else:
+            found, start = {}, depth
+            self._frames_since_full = 0
         half = None
-        for k in range(depth):
+        for k in range(depth if tracked is None else 0):
             # a level whose tags hold nested tags is searched at full resolution: at half resolution
             # its nested tags are at the ambiguous few-pixel size that costs the host tag bits
             # (measured: the middle tag at ~40 px needed 4-5 corrected bits); a leaf level at half
@@ -214,6 +246,7 @@ class BundleDetector:
             self.counters["edge_refinement_failed"] += int(np.count_nonzero(~ok))
             found = {i: refined[k] for k, i in enumerate(ids)}
             unrefined = {i for k, i in enumerate(ids) if not ok[k]}
+        self._previous = dict(found)
         return found, unrefined
 
     def _detect(self, aruco, ids_of_level: list[int], image: np.ndarray, scale: float) -> dict[int, list[np.ndarray]]:
@@ -259,11 +292,12 @@ class BundleDetector:
         self._find_in_region(gray, child, px[:4], px[4:], found)
 
     def _find_in_region(self, gray: np.ndarray, tag_id: int, corners_px: np.ndarray, quiet_px: np.ndarray,
-                        found: dict[int, np.ndarray]) -> bool:
+                        found: dict[int, np.ndarray], rescale: bool = True) -> bool:
         """Detect ``tag_id`` in the region around its expected corners (``corners_px``, quiet-zone
-        corners ``quiet_px``; distorted px), scaled so the tag spans ``nested_roi_side_px``, with a
-        detector that takes only candidates of about that size (in a small image the full-frame
-        perimeter floor would let every data cell around in as a candidate: ~1 ms instead of ~0.2)."""
+        corners ``quiet_px``; distorted px), scaled so the tag spans ``nested_roi_side_px`` (unless
+        ``rescale`` is False: full resolution, for tracking), with a detector that takes only
+        candidates of about that size (in a small image the full-frame perimeter floor would let
+        every data cell around in as a candidate: ~1 ms instead of ~0.2)."""
         import cv2
 
         dc = self.cfg.detector
@@ -276,13 +310,13 @@ class BundleDetector:
         u0, v0 = np.maximum(np.floor(quiet_px.min(axis=0) - pad).astype(int), 0)
         u1, v1 = np.minimum(np.ceil(quiet_px.max(axis=0) + pad).astype(int) + 1, [w, h])
         roi = gray[v0:v1, u0:u1]
-        scale = dc.nested_roi_side_px / max(side_px, 1.0)
+        scale = dc.nested_roi_side_px / max(side_px, 1.0) if rescale else 1.0
         if abs(scale - 1.0) > 0.05:
             roi = cv2.resize(roi, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR)
         else:
             scale = 1.0
         k = self._level_of[tag_id]
-        self._roi_params[k].minMarkerPerimeterRate = 0.5 * 4 * dc.nested_roi_side_px / max(roi.shape)
+        self._roi_params[k].minMarkerPerimeterRate = 0.5 * 4 * scale * side_px / max(roi.shape)
         self._aruco_roi[k].setDetectorParameters(self._roi_params[k])
         hits = self._detect(self._aruco_roi[k], self._level_ids[k], roi, scale)
         if tag_id in hits:
@@ -365,8 +399,12 @@ class BundleDetector:
         problem = frame_problem(frame.image, self.calib.width_px, self.calib.height_px)
         if problem:
             self.counters["bad_frame"] += 1
+            self._previous = {}
             return Detection(frame.stamp_s, None, {}, "bad_frame", (time.perf_counter() - t0) * 1e3, frame.seq)
-        tags, unrefined = self._detect_tags(to_gray(frame.image))
+        prev, self._prev_frame = self._prev_frame, (frame.seq, frame.stamp_s)
+        stream = prev is not None and frame.seq == prev[0] + 1 and 0.0 < frame.stamp_s - prev[1] <= \
+            self.cfg.detector.track_max_gap_s
+        tags, unrefined = self._detect_tags(to_gray(frame.image), stream)
         if not tags:
             pose, reason = None, "no_tags"
         else:
