@@ -8,6 +8,11 @@ after a bounded wait). ``observe`` collects the truth (``SimUAVTruth``), the age
 (``UAVStateEstimate``: its reference, phase, mode and timings) and statuses while the agent flies;
 ``score`` (pure) turns them into the summary ``copa demo`` prints. Used by ``copa demo``, the
 loopback integration tests, the fault matrix and ``copa soak``.
+
+For the fault matrix and the soak: ``restart(name)`` starts a stopped or killed process again with
+its arguments; ``pid(name)`` / ``pids()`` name the processes (for /proc); the observer also keeps
+the UGV agent's statuses and the UAV agent's forecasts; ``keep=False`` stores nothing (a long
+run), ``listeners`` get every message as ``listener(kind, msg)`` on the transport's thread.
 """
 
 from __future__ import annotations
@@ -51,11 +56,21 @@ class Observations:
     truth: list = field(default_factory=list)
     estimates: list = field(default_factory=list)
     statuses: list = field(default_factory=list)
+    ugv_statuses: list = field(default_factory=list)
+    forecasts: list = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
+    keep: bool = True
+    listeners: list = field(default_factory=list)
+    last_estimate: object = None
 
     def add(self, kind: str, msg) -> None:
         with self.lock:
-            getattr(self, kind).append(msg)
+            if kind == "estimates":
+                self.last_estimate = msg
+            if self.keep:
+                getattr(self, kind).append(msg)
+        for listener in self.listeners:
+            listener(kind, msg)
 
     def snapshot(self) -> tuple[list, list, list]:
         with self.lock:
@@ -71,7 +86,9 @@ class LoopbackFlight:
                  ugv_config: str = "ugv.yaml", log_dir: str | Path | None = None, fleet: str | None = None,
                  rrd_dir: str | Path | None = None, rerun_connect: str | None = None, seed: int | None = None,
                  extra_vehicle_args: list[str] | None = None, extra_uav_args: list[str] | None = None,
-                 extra_ugv_args: list[str] | None = None, env: dict | None = None):
+                 extra_ugv_args: list[str] | None = None, env: dict | None = None,
+                 extra_identities: tuple[Identity, ...] = (), uav_env: dict | None = None, keep: bool = True,
+                 listeners: list | None = None):
         self.scenario, self.uav_config, self.ugv_config = str(scenario), str(uav_config), str(ugv_config)
         self.fleet = fleet or f"d{uuid.uuid4().hex[:10]}"
         self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix="copa-flight-"))
@@ -87,10 +104,13 @@ class LoopbackFlight:
         self.seed = seed
         self.extra = {"vehicle": extra_vehicle_args or [], "uav": extra_uav_args or [], "ugv": extra_ugv_args or []}
         self.env = dict(os.environ, PYTHONUNBUFFERED="1", **(env or {}))
+        self.uav_env = dict(uav_env or {})
+        self.identities = tuple(IDENTITIES) + tuple(extra_identities)
+        self.args: dict[str, list[str]] = {}
         self.procs: dict[str, subprocess.Popen] = {}
         self.returncodes: dict[str, int | None] = {}
         self._logs: list = []
-        self.obs = Observations()
+        self.obs = Observations(keep=keep, listeners=list(listeners or []))
         self._transport = None
 
     # ------------------------------------------------------------------ processes
@@ -104,15 +124,34 @@ class LoopbackFlight:
         return out
 
     def _spawn(self, name: str, args: list[str]) -> subprocess.Popen:
-        out = open(self.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in stop()
+        out = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 - closed in stop()
         self._logs.append(out)
+        env = dict(self.env, **self.uav_env) if name == "uav" else self.env
         proc = subprocess.Popen(copa_command() + args, cwd=REPO_ROOT, stdout=out, stderr=subprocess.STDOUT,
-                                env=self.env, start_new_session=True)
+                                env=env, start_new_session=True)
         self.procs[name] = proc
+        self.args[name] = list(args)
         return proc
 
+    def restart(self, name: str) -> subprocess.Popen:
+        """Start ``name`` again with the arguments it had (the old process must be gone: killed
+        or exited; it is reaped first)."""
+        old = self.procs.get(name)
+        if old is not None:
+            if old.poll() is None:
+                raise RuntimeError(f"{name} is still running")
+            old.wait()
+        return self._spawn(name, self.args[name])
+
+    def pid(self, name: str) -> int | None:
+        p = self.procs.get(name)
+        return p.pid if p is not None and p.poll() is None else None
+
+    def pids(self) -> dict[str, int]:
+        return {n: p.pid for n, p in self.procs.items() if p.poll() is None}
+
     def start(self) -> "LoopbackFlight":
-        make_pki(self.pki_dir, self.fleet, list(IDENTITIES), days=2)
+        make_pki(self.pki_dir, self.fleet, list(self.identities), days=2)
         if self.rrd_dir is not None:
             self.rrd_dir.mkdir(parents=True, exist_ok=True)
         seed = ["--seed", str(self.seed)] if self.seed is not None else []
@@ -138,14 +177,16 @@ class LoopbackFlight:
         t.subscribe(topic("sim_uav_truth"), "uav1", on_message=lambda m: self.obs.add("truth", m))
         t.subscribe(topic("uav_estimate"), "uav1", on_message=lambda m: self.obs.add("estimates", m))
         t.subscribe(topic("uav_status"), "uav1", on_message=lambda m: self.obs.add("statuses", m))
+        t.subscribe(topic("ugv_status"), "ugv1", on_message=lambda m: self.obs.add("ugv_statuses", m))
+        t.subscribe(topic("uav_forecast"), "uav1", on_message=lambda m: self.obs.add("forecasts", m))
 
     def alive(self, name: str) -> bool:
         p = self.procs.get(name)
         return p is not None and p.poll() is None
 
     def phase(self) -> str:
-        est = self.obs.estimates
-        return est[-1].phase if est else ""
+        est = self.obs.last_estimate
+        return est.phase if est is not None else ""
 
     def wait_phase(self, phase: str, timeout_s: float, stop: threading.Event | None = None) -> bool:
         """Block until the agent reports ``phase`` (or any process died, or the timeout)."""

@@ -146,6 +146,9 @@ def add_vehicle(nested) -> None:
                    help="override the scenario's seed (integer >= 0; default: the scenario's)")
     p.add_argument("--duration", type=cliargs.positive_float, metavar="S",
                    help="stop after S wall-clock seconds (default: when the scenario ends)")
+    p.add_argument("--fault-plan", type=cliargs.existing_file, metavar="FILE", default=None,
+                   help="inject the plan's vehicle-side faults (JSON written by copa demo --fault; times in s after "
+                        "the first OFFBOARD entry; see sim/vehicle/faults.py); default: none")
     p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="log level (default: INFO)")
     add_cli_arguments(p)
     telemetry.add_cli_arguments(p)
@@ -192,7 +195,7 @@ def run_vehicle(args: argparse.Namespace) -> int:
         main = _import_vehicle_main()
         try:
             return main(scenario, vehicle, sim_cfg, cfg, transport, args.robot_id, duration_s=args.duration, stop=stop,
-                        outputs=outputs)
+                        outputs=outputs, fault_plan=str(args.fault_plan) if args.fault_plan else None)
         except LinkError as err:  # the UDP endpoint or the signing key
             raise NodeError(str(err), ExitStatus.TRANSPORT_ERROR) from None
         finally:

@@ -42,6 +42,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=cliargs.positive_float, metavar="S",
                    help="stop after S seconds (default: run until the flight ends, SIGINT or SIGTERM)")
     p.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="log level (default: INFO)")
+    p.add_argument("--inject-faults", type=cliargs.existing_file, metavar="FILE", default=None,
+                   help="DEVELOPMENT ONLY: a fault plan (JSON, uav_agent/fault_injection.py) whose mpc-nan and "
+                        "uav-loop-stall faults this agent injects into itself; refused unless COPA_SIMULATION=1 "
+                        "and the MAVLink link is UDP on loopback (default: none)")
     add_cli_arguments(p)
     telemetry.add_cli_arguments(p)
     p.set_defaults(func=run)
@@ -84,7 +88,9 @@ def run(args: argparse.Namespace) -> int:
     def body(stop):
         from uav_agent.node import main
 
-        return main(_load(args), duration_s=args.duration, stop=stop)
+        faults = getattr(args, "inject_faults", None)
+        return main(_load(args), duration_s=args.duration, stop=stop,
+                    inject_faults=str(faults) if faults is not None else None)
 
     return run_node("copa uav", body)
 

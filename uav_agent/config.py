@@ -90,6 +90,25 @@ class FailsafeConfig(StrictModel):
     no_state_failsafe_s: float = Field(2.0, gt=0.0, le=60.0)
     min_offboard_loss_timeout_s: float = Field(0.1, gt=0.0, le=10.0, description="COM_OF_LOSS_T accepted from")
     max_offboard_loss_timeout_s: float = Field(2.0, gt=0.0, le=60.0, description="... up to (s)")
+    # input monitors (uav_agent.supervisor): each one a degraded reason while it holds
+    camera_stale_s: float = Field(0.15, gt=0.0, le=60.0, description="no camera frame this long: camera silent (s)")
+    frame_max_age_s: float = Field(0.3, gt=0.0, le=60.0,
+                                   description="frames older than this on arrival are stale: not detected (s)")
+    autopilot_stale_s: float = Field(0.2, gt=0.0, le=60.0,
+                                     description="no attitude from the autopilot this long: autopilot silent (s)")
+    attitude_delay_s: float = Field(0.12, gt=0.0, le=10.0,
+                                    description="attitude this much later than the quickest recent one: delayed (s)")
+    attitude_clock_window_s: float = Field(5.0, gt=0.0, le=3600.0,
+                                           description="window of the quickest attitude latency (s)")
+    gimbal_window_s: float = Field(0.15, gt=0.0, le=10.0, description="gimbal-tracking check window (s)")
+    gimbal_lag_s: float = Field(0.04, ge=0.0, le=10.0, description="servo lag plus feedback latency (s)")
+    gimbal_min_motion_rad: float = Field(0.01, gt=0.0, le=1.0,
+                                         description="commanded motion in the window below which nothing is judged")
+    gimbal_follow_ratio: float = Field(0.3, gt=0.0, lt=1.0,
+                                       description="measured / commanded motion below this: gimbal stuck")
+    loop_stall_s: float = Field(0.1, gt=0.0, le=60.0, description="no control cycle this long: loop stalled (s)")
+    reason_hold_s: float = Field(0.3, ge=0.0, le=60.0,
+                                 description="a degraded reason stays this long after it last held (no flapping)")
 
     @model_validator(mode="after")
     def _order(self) -> "FailsafeConfig":

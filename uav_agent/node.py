@@ -12,7 +12,20 @@ Threads (the control loop never waits on perception or on a MAVLink exchange):
   simulator) through the detector into the estimator, at its capture time;
 - the flight sequence (``uav_agent.flight.FlightSequencer``): heartbeat, preflight checks, arm,
   takeoff, OFFBOARD, land; every blocking MAVLink exchange happens there;
-- Zenoh's and the MAVLink link's receive threads (UGV motion, ``copa uav land``).
+- Zenoh's and the MAVLink link's receive threads (UGV motion, ``copa uav land``);
+- a watchdog: a control cycle that has not come for ``failsafe.loop_stall_s`` is reported at once
+  (logged, status published with the reason ``loop_stall``), while the loop itself is blocked.
+
+Input monitors (``uav_agent.supervisor``): camera frames pass a ``FrameGate`` before the detector
+(repeated, stale and frozen frames are counted and never reach the estimator); the autopilot's
+attitude is checked for silence (receipt age) and lateness (``SenderClock`` on its
+``time_boot_ms``; a late attitude is stamped back by the lateness measured, so the estimator fuses
+it at its time); the gimbal's feedback is compared with the rates sent (``GimbalTracker``). Each
+failing input is a reason code of the supervisor, published in the status notes (``reasons``).
+
+Fault injection (development only, ``uav_agent.fault_injection``): with an injector (``copa uav
+--inject-faults``, refused outside a simulation) the control loop calls it at the top of each
+cycle and its clock starts when the flight enters FOLLOW.
 
 Frames: W z-up / B FLU everywhere (PX4's NED/FRD stays inside ``uav_agent.mavlink``). Clock: wall
 time ``time.time()`` for every stamp (UGV messages, camera capture, MAVLink receipt).
@@ -39,16 +52,18 @@ from common.telemetry import Telemetry
 from common.topics import topic
 from common.transport import Transport, open_transport
 from uav_agent.config import UAVAgentConfig, ZenohCameraConfig
+from uav_agent.estimation.types import EstimatorStatus
 from uav_agent.flight import FlightSequencer, Phase
 from uav_agent.mavlink.errors import LinkError
-from uav_agent.pipeline import UAVPipeline
-from uav_agent.supervisor import Mode, Supervisor, SupervisorInputs
+from uav_agent.pipeline import FrameGate, UAVPipeline
+from uav_agent.supervisor import GimbalTracker, Mode, SenderClock, Supervisor, SupervisorInputs
 
 log = logging.getLogger(__name__)
 
 ROLE = "uav"
 LOOP_WINDOW = 1000  # control cycles kept for the loop-time percentiles in the status notes
 MAV_STATE_OF_MODE = {Mode.NOMINAL: "ACTIVE", Mode.DEGRADED: "CRITICAL", Mode.FAILSAFE: "EMERGENCY"}
+WATCHDOG_PERIOD_S = 0.01
 
 
 class ReferenceClock:
@@ -102,7 +117,7 @@ class UAVAgent:
     ``camera`` (a ``CameraSource``) are passed in so tests and the simulator can run this code."""
 
     def __init__(self, cfg: UAVAgentConfig, vehicle, transport: Transport, link, camera, pipeline: UAVPipeline,
-                 reference: ReferenceClock, telemetry=None, clock=time.time):
+                 reference: ReferenceClock, telemetry=None, clock=time.time, injector=None):
         self.cfg = cfg
         self.vehicle = vehicle
         self.transport = transport
@@ -115,6 +130,12 @@ class UAVAgent:
         self.stop = threading.Event()
         self.supervisor = Supervisor(cfg.failsafe)
         self.mode = Mode.NOMINAL
+        # before the subscriptions: their callbacks count from the first message on
+        self.counts = {"setpoints": 0, "setpoints_refused": 0, "ugv_invalid": 0, "commands": 0, "frames_in": 0,
+                       "mode_changes": 0, "overruns": 0, "link_errors": 0, "loop_stalls": 0, "attitude_late": 0,
+                       "publish_errors": 0}
+        self._frame_rx: float | None = None  # receipt of the newest camera frame (node clock)
+        self._ugv_last_rx: float | None = None
         rid = cfg.robot_id
         self.pub_estimate = transport.publisher(topic("uav_estimate"), rid)
         self.pub_plan = transport.publisher(topic("uav_plan"), rid)
@@ -135,14 +156,24 @@ class UAVAgent:
         self._rates = _Rates()
         self._last_att_stamp = -math.inf
         self._last_gim_stamp = -math.inf
-        self._ugv_last_rx: float | None = None
         self._mpc_fail_since: float | None = None
         self._no_state_since: float | None = None
         self._search_dir = 1.0
-        self.counts = {"setpoints": 0, "setpoints_refused": 0, "ugv_invalid": 0, "commands": 0, "frames_in": 0,
-                       "mode_changes": 0, "overruns": 0, "link_errors": 0}
         self.loop_ms: collections.deque[float] = collections.deque(maxlen=LOOP_WINDOW)
         self.last_loop_ms = 0.0
+        fs = cfg.failsafe
+        self.frame_gate = FrameGate(fs.frame_max_age_s)
+        self.attitude_clock = SenderClock(fs.attitude_clock_window_s)
+        self.gimbal_tracker = GimbalTracker(fs.gimbal_window_s, fs.gimbal_lag_s, fs.gimbal_min_motion_rad,
+                                            fs.gimbal_follow_ratio)
+        self._att_rx: float | None = None  # receipt of the newest attitude
+        self._att_delay_s = 0.0
+        self._gimbal_stuck = False
+        self.injector = injector
+        self._cycle_started: float | None = None  # time.monotonic() at the start of the running cycle
+        self._stalled_since: float | None = None
+        self._status_lock = threading.Lock()
+        self._last_publish_error_log = -math.inf
 
     # ------------------------------------------------------------------ inputs (other threads)
 
@@ -167,6 +198,7 @@ class UAVAgent:
         except ValueError:
             return  # counted by the camera source below (corrupt) or the subscription (decode)
         self.counts["frames_in"] += 1
+        self._frame_rx = self.clock()
         self.camera.push(frame)
 
     def _has_state(self) -> bool:
@@ -182,6 +214,8 @@ class UAVAgent:
         if phase is Phase.FOLLOW:
             self.reference.start(self.sequencer.follow_t0_s or now)
             self.reference.resume(now)
+            if self.injector is not None:
+                self.injector.start(now)
         if self.tele is not None:
             self.tele.text(now, f"flight: {phase.value}{' (' + note + ')' if note else ''}", "INFO")
 
@@ -197,6 +231,11 @@ class UAVAgent:
             if frame is None:
                 self.stop.wait(idle_s)
                 continue
+            now = self.clock()
+            if self.frame_sub is None:  # a local camera: read = received (Zenoh frames: on arrival)
+                self._frame_rx = now
+            if self.frame_gate.check(frame, now) != "ok":
+                continue  # counted; a frozen, repeated or stale frame never reaches the estimator
             det = self.pipeline.on_frame(frame)
             if self.tele is not None:
                 uv = det.pose.uv_px if det.pose is not None else None
@@ -207,9 +246,26 @@ class UAVAgent:
     def step(self) -> None:
         """One control cycle (see the module docstring); its duration is kept (``loop_ms``)."""
         t0 = time.perf_counter()
+        self._cycle_started = time.monotonic()
+        if self.injector is not None:
+            self.injector.before_step(self.clock(), self.clock)  # may block: uav-loop-stall
+        if self._stalled_since is not None:
+            self._stall_ended()
         self._step()
         self.last_loop_ms = 1e3 * (time.perf_counter() - t0)
         self.loop_ms.append(self.last_loop_ms)
+
+    def _on_attitude(self, att) -> None:
+        """A new attitude into the pipeline: a late one (``SenderClock``) is stamped back by its
+        measured lateness, so the estimator fuses it at the time it describes."""
+        self._att_rx = att.stamp_s
+        delay = self.attitude_clock.update(att.stamp_s, 1e-3 * att.time_boot_ms)
+        self._att_delay_s = delay
+        stamp = att.stamp_s
+        if delay > self.cfg.failsafe.attitude_delay_s:
+            self.counts["attitude_late"] += 1
+            stamp -= delay
+        self.pipeline.on_attitude(stamp, att.q_W_B, att.omega_B)
 
     def _step(self) -> None:
         now = self.clock()
@@ -217,11 +273,12 @@ class UAVAgent:
         att = self.link.attitude()
         if att is not None and att.stamp_s > self._last_att_stamp:
             self._last_att_stamp = att.stamp_s
-            p.on_attitude(att.stamp_s, att.q_W_B, att.omega_B)
+            self._on_attitude(att)
         gim = self.link.gimbal.feedback() if self.link.gimbal is not None else None
         if gim is not None and gim.stamp_s > self._last_gim_stamp:
             self._last_gim_stamp = gim.stamp_s
             p.on_gimbal(gim.stamp_s, gim.gimbal_angle)
+            self.gimbal_tracker.feedback(gim.stamp_s, gim.gimbal_angle)
         cmd = p.step(now)
         obs = p.last_observation
         streaming = self.sequencer.streaming
@@ -239,12 +296,15 @@ class UAVAgent:
                     ok = self.link.send_rates_thrust(cmd.thrust_mps2, cmd.omega_B)
                     self.counts["setpoints" if ok else "setpoints_refused"] += 1
                 if self.link.gimbal is not None:
-                    self.link.gimbal.set_rate(cmd.gimbal_rate if obs is not None else self._search_rate())
+                    rate = cmd.gimbal_rate if obs is not None else self._search_rate()
+                    self.link.gimbal.set_rate(rate)
+                    self.gimbal_tracker.command(now, rate)
             except LinkError as err:  # a send that failed is counted; the loop carries on
                 self.counts["link_errors"] += 1
                 log.debug("link: %s", err)
         self._publish(now, obs, cmd)
-        self.status.maybe_publish(now)
+        with self._status_lock:
+            self.status.maybe_publish(now)
 
     def _search_rate(self) -> float:
         """No relative state yet: sweep the gimbal slowly between its limits to find the bundle."""
@@ -261,12 +321,22 @@ class UAVAgent:
         flying = self.sequencer.phase in (Phase.FOLLOW, Phase.OFFBOARD, Phase.PRESTREAM)
         since = (now - self._ugv_last_rx) if self._ugv_last_rx is not None else math.inf
         seen = obs.time_since_seen_s if obs is not None else math.inf
+        est = self.pipeline.last_estimate
+        if self.sequencer.streaming and self.link.health().alive:
+            self._gimbal_stuck = self.gimbal_tracker.stuck(now)
+        else:
+            self._gimbal_stuck = False
         inputs = SupervisorInputs(
             ugv_age_s=since, time_since_seen_s=seen, mpc_status=status,
             mpc_failure_s=(now - self._mpc_fail_since) if self._mpc_fail_since is not None else 0.0,
             no_state_s=(now - self._no_state_since) if self._no_state_since is not None else 0.0,
-            fc_link_alive=self.link.health().alive, flying=flying)
-        change = self.supervisor.update(inputs)
+            fc_link_alive=self.link.health().alive, flying=flying,
+            camera_age_s=(now - self._frame_rx) if self._frame_rx is not None else math.inf,
+            camera_verdict=self.frame_gate.last_verdict,
+            dead_reckoning=est is not None and est.status is EstimatorStatus.DEAD_RECKONING,
+            attitude_age_s=(now - self._att_rx) if self._att_rx is not None else math.inf,
+            attitude_delay_s=self._att_delay_s, gimbal_stuck=self._gimbal_stuck)
+        change = self.supervisor.update(inputs, now)
         a = self.supervisor.current
         if self.sequencer.phase is Phase.FOLLOW and obs is not None:
             if seen > self.cfg.failsafe.target_lost_s:
@@ -286,9 +356,48 @@ class UAVAgent:
             self.tele.mode(now, a.mode.value, a.text)
         if a.mode is Mode.FAILSAFE and flying and inputs.fc_link_alive:
             self.sequencer.request_land(f"failsafe: {a.text}")
-        self.status.publish(now)
+        with self._status_lock:
+            self.status.publish(now)
+
+    # ------------------------------------------------------------------ watchdog thread
+
+    def watchdog_loop(self) -> None:
+        """Report a control loop that stopped cycling (``loop_stall_s``) while it is blocked."""
+        limit = self.cfg.failsafe.loop_stall_s
+        while not self.stop.wait(WATCHDOG_PERIOD_S):
+            started = self._cycle_started
+            if started is None or self._stalled_since is not None:
+                continue
+            if time.monotonic() - started > limit:
+                self._stalled_since = started
+                self.counts["loop_stalls"] += 1
+                now = self.clock()
+                log.warning("control loop stalled: no cycle for %.0f ms", 1e3 * (time.monotonic() - started))
+                if self.tele is not None:
+                    self.tele.text(now, "control loop stalled", "WARN")
+                with self._status_lock:
+                    self.status.publish(now)
+
+    def _stall_ended(self) -> None:
+        since, self._stalled_since = self._stalled_since, None
+        gap = time.monotonic() - since if since is not None else 0.0
+        log.warning("control loop resumed after %.0f ms", 1e3 * gap)
+        if self.tele is not None:
+            self.tele.text(self.clock(), f"control loop resumed after {1e3 * gap:.0f} ms", "INFO")
 
     def _publish(self, now: float, obs, cmd) -> None:
+        """The periodic outputs; a value a message refuses (e.g. a diverged plan) is counted
+        (``publish_errors``) and logged at most once per status period, never raised into the loop."""
+        try:
+            self._publish_outputs(now, obs, cmd)
+        except ValueError as err:  # pydantic's ValidationError included
+            self.counts["publish_errors"] += 1
+            if now - self._last_publish_error_log >= self.cfg.publish.status_period_s:
+                self._last_publish_error_log = now
+                log.warning("output not published (%d in total): %s", self.counts["publish_errors"],
+                            str(err).splitlines()[0][:200])
+
+    def _publish_outputs(self, now: float, obs, cmd) -> None:
         r, pub = self._rates, self.cfg.publish
         ctrl = self.pipeline.controller
         sol = getattr(ctrl, "last_solution", None)
@@ -354,6 +463,8 @@ class UAVAgent:
         c = dict(self.counts)
         if self.loop is not None:
             c["overruns"] = self.loop.overruns
+        c.update({f"frames_{k}": v for k, v in self.frame_gate.counts.items()})
+        c["attitude_clock_resets"] = self.attitude_clock.resets
         c.update({f"pipeline_{k}": v for k, v in self.pipeline.counters.as_dict().items()})
         c.update({f"link_{k}": int(v) for k, v in self.link.counters().items()})
         c.update({f"camera_{k}": int(v) for k, v in self.camera.counters().items()})
@@ -369,9 +480,13 @@ class UAVAgent:
 
     def notes(self) -> dict[str, str]:
         loop = np.asarray(self.loop_ms) if self.loop_ms else np.zeros(1)
+        codes = list(self.supervisor.current.codes)
+        if self._stalled_since is not None:
+            codes.append("loop_stall")
         return {"loop_ms": f"p50 {np.percentile(loop, 50):.2f} p99 {np.percentile(loop, 99):.2f}",
                 "mode": self.mode.value, "phase": self.sequencer.phase.value,
-                "reason": self.supervisor.current.text[:200], "error": (self.sequencer.error or "")[:200]}
+                "reason": self.supervisor.current.text[:200], "reasons": ",".join(codes)[:250],
+                "error": (self.sequencer.error or "")[:200]}
 
     # ------------------------------------------------------------------ run
 
@@ -379,7 +494,8 @@ class UAVAgent:
         """Until ``stop`` (SIGINT/SIGTERM) or ``duration_s``: on a stop while flying, the land
         command is sent (the autopilot lands by itself) and the node exits within ~1 s."""
         threads = [threading.Thread(target=self.perception_loop, name="perception", daemon=True),
-                   threading.Thread(target=self.sequencer.run, name="flight", daemon=True)]
+                   threading.Thread(target=self.sequencer.run, name="flight", daemon=True),
+                   threading.Thread(target=self.watchdog_loop, name="watchdog", daemon=True)]
         for t in threads:
             t.start()
         self.loop = RateLoop(self.cfg.control.rate_hz, name=f"uav/{self.cfg.robot_id}")
@@ -403,12 +519,14 @@ class UAVAgent:
             self.stop.set()
             for t in threads:
                 t.join(timeout=2.0)
-            self.status.publish(self.clock())
+            with self._status_lock:
+                self.status.publish(self.clock())
 
 
-def build_agent(cfg: UAVAgentConfig, transport: Transport, link=None, clock=time.time):
+def build_agent(cfg: UAVAgentConfig, transport: Transport, link=None, clock=time.time, injector=None):
     """The agent with its pipeline, camera, link and telemetry from ``cfg`` (the caller closes them
-    through ``close_agent``)."""
+    through ``close_agent``); ``injector``: a ``uav_agent.fault_injection.UAVFaultInjector``
+    (development only), installed in the controller."""
     from uav_agent.control.config import load_mpc_config
     from uav_agent.control.controllers import make_controller
     from uav_agent.estimation import load_estimator_config
@@ -439,7 +557,9 @@ def build_agent(cfg: UAVAgentConfig, transport: Transport, link=None, clock=time
     link = link if link is not None else make_link(cfg.link, clock=clock)
     tele = Telemetry(cfg.telemetry, node=f"{ROLE}/{cfg.robot_id}")
     utele = UAVTelemetry(tele, vehicle.camera, vehicle.gimbal) if tele.enabled else None
-    agent = UAVAgent(cfg, vehicle, transport, link, camera, pipeline, reference, utele, clock)
+    if injector is not None:
+        injector.install(controller)
+    agent = UAVAgent(cfg, vehicle, transport, link, camera, pipeline, reference, utele, clock, injector=injector)
     agent._telemetry_core = tele
     return agent
 
@@ -448,11 +568,14 @@ def _build_reference(spec) -> Reference:
     return spec.build()
 
 
-def main(cfg: UAVAgentConfig, duration_s: float | None = None, stop: threading.Event | None = None) -> ExitStatus:
+def main(cfg: UAVAgentConfig, duration_s: float | None = None, stop: threading.Event | None = None,
+         inject_faults: str | None = None) -> ExitStatus:
     """Run the UAV agent until ``stop`` is set, ``duration_s`` (s) passes, or the flight ends.
     Returns OK (or FAILSAFE when the flight was aborted); raises ConfigError, TransportError,
-    NodeError (the link) for ``common.node.run_node`` to report in one line."""
+    NodeError (the link) for ``common.node.run_node`` to report in one line. ``inject_faults``: a
+    fault plan (``uav_agent.fault_injection``; refused unless this is a simulation)."""
     stop = stop or threading.Event()
+    injector = _injector(cfg, inject_faults) if inject_faults is not None else None
     try:
         transport = open_transport(cfg.transport, identity=(ROLE, cfg.robot_id))
     except TransportError:
@@ -461,7 +584,7 @@ def main(cfg: UAVAgentConfig, duration_s: float | None = None, stop: threading.E
     try:
         transport.declare_liveliness(ROLE, cfg.robot_id)
         try:
-            agent = build_agent(cfg, transport)
+            agent = build_agent(cfg, transport, injector=injector)
         except LinkError as err:
             raise NodeError(str(err), ExitStatus.DEVICE_ERROR) from None
         log.info("UAV agent %s: following %s, %s at %.0f Hz, link %s, camera %s", cfg.robot_id, cfg.ugv_id,
@@ -474,6 +597,19 @@ def main(cfg: UAVAgentConfig, duration_s: float | None = None, stop: threading.E
             agent.camera.close()
             agent._telemetry_core.close()
         transport.close()
+
+
+def _injector(cfg: UAVAgentConfig, plan_path: str):
+    """The fault injector of ``plan_path``; NodeError (CONFIG_ERROR) outside a simulation."""
+    from uav_agent import fault_injection as fi
+
+    why = fi.injection_refused(None, cfg.link.connection)
+    if why is not None:
+        raise NodeError(why, ExitStatus.CONFIG_ERROR)
+    plan = fi.load_plan(plan_path)
+    log.warning("FAULT INJECTION (simulation only): %s",
+                ", ".join(f"{s.name}@{s.start_s:g}s+{s.duration_s:g}s" for s in plan.specs("uav")) or "none here")
+    return fi.UAVFaultInjector(plan, fi.EventLog(fi.events_path(plan_path)))
 
 
 def send_land(cfg: UAVAgentConfig, reason: str, wait_s: float = 2.0) -> bool:

@@ -128,6 +128,40 @@ class _AngleHistory:
         return (1.0 - w) * self.a[i - 1] + w * self.a[i]
 
 
+class FrameGate:
+    """Camera frames before the detector (a node's perception thread): ``check(frame, now_s)`` is
+    'ok', or why the frame must not reach the estimator: 'repeated' (stamped no later than the
+    last frame let through: the same frame sent again), 'stale' (older than ``max_age_s`` on
+    arrival: useless to the estimator, not worth detecting), 'frozen' (the very pixels of the
+    previous frame under a new stamp: a frozen sensor or driver; a live sensor's noise never
+    repeats). Each verdict is counted (``counts``). Cost: one CRC32 of the image (~0.1 ms at 640x480)."""
+
+    def __init__(self, max_age_s: float):
+        self.max_age_s = float(max_age_s)
+        self._last_stamp = -float("inf")
+        self._last_digest: int | None = None
+        self.counts = {"ok": 0, "repeated": 0, "stale": 0, "frozen": 0}
+        self.last_verdict = "ok"
+
+    def check(self, frame: CameraFrame, now_s: float) -> str:
+        import zlib
+
+        digest = zlib.crc32(np.ascontiguousarray(frame.image).data)
+        previous, self._last_digest = self._last_digest, digest
+        if frame.stamp_s <= self._last_stamp:
+            verdict = "repeated"
+        elif now_s - frame.stamp_s > self.max_age_s:
+            verdict = "stale"
+        elif previous is not None and digest == previous:
+            verdict = "frozen"
+        else:
+            verdict = "ok"
+            self._last_stamp = frame.stamp_s
+        self.counts[verdict] += 1
+        self.last_verdict = verdict
+        return verdict
+
+
 def make_pipeline(controller: Controller, vehicle, perception: Perception | str, period_s: float,
                   ugv_history_s: float = 1.0, perception_setup=None, estimator_cfg=None) -> UAVPipeline:
     """The pipeline with its parts for ``perception``: for ``tags`` the bundle detector

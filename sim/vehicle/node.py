@@ -104,6 +104,7 @@ class SimVehicleNode:
         limit = max(1, int(MAX_CATCH_UP_S / self.dt))
         if due > limit:
             self._t0 += (due - 1) * self.dt
+            self.vehicle.t0_wall_s += (due - 1) * self.dt  # stamps stay on the wall clock (frames, truth)
             self.reanchored += 1
             log.warning("sim vehicle fell %.2f s behind real time: re-anchored", due * self.dt)
             due = 1
@@ -222,16 +223,22 @@ def attach_outputs(node: SimVehicleNode, vehicle: VehicleConfig, sim_cfg: SimCon
 
 def main(scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, cfg: VehicleSimConfig,
          transport: Transport | None, robot_id: str, duration_s: float | None = None,
-         stop: threading.Event | None = None, outputs: VehicleOutputs | None = None) -> int:
+         stop: threading.Event | None = None, outputs: VehicleOutputs | None = None,
+         fault_plan: str | None = None) -> int:
     """Run the simulated vehicle (the caller owns and closes the transport); returns 0.
     ``outputs``: the camera / truth / telemetry outputs (default: camera and truth on when there
-    is a transport)."""
+    is a transport). ``fault_plan``: a fault plan file (``sim.vehicle.faults``; default none)."""
     if transport is not None:
         transport.declare_liveliness(VEHICLE_ROLE, robot_id)
     node = SimVehicleNode(scenario, vehicle, sim_cfg, cfg, transport, robot_id)
     closables = []
     if transport is not None:
         closables = attach_outputs(node, vehicle, sim_cfg, outputs or VehicleOutputs(), scenario.streams()["camera"])
+    faults = None
+    if fault_plan is not None:
+        from sim.vehicle.faults import VehicleFaults
+
+        faults = VehicleFaults(fault_plan, seed=scenario.seed).attach(node)
     ep = cfg.endpoint
     log.info("sim vehicle: MAVLink on udp %s:%d -> %s:%d (system %d%s), start %s, scenario %s (%.0f s)%s",
              node.endpoint.listen_addr[0], node.endpoint.listen_addr[1], ep.send_to_host, ep.send_to_port,
@@ -240,6 +247,8 @@ def main(scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, cfg: Ve
     try:
         stats = node.run(stop=stop, duration_s=duration_s)
     finally:
+        if faults is not None:
+            faults.close(node.counters())
         node.close()
         for c in closables:
             c.close()

@@ -36,7 +36,9 @@ MAX_REPORTED_PX = 1.0e5  # |u_I|, |v_I| beyond this (the target almost beside th
 class CameraPublisher:
     """Render and publish camera frames (see the module docstring). ``perception``: the agent's
     perception setup (``uav_agent.perception.setup``: the calibration and bundle its detector
-    uses); frames are published ``render.latency_s`` after their capture."""
+    uses); frames are published ``render.latency_s`` after their capture. ``image_filter``
+    (fault injection, ``sim.vehicle.faults``; None by default): image -> the image to publish,
+    or None to publish nothing (the frame's sequence number is used up all the same)."""
 
     def __init__(self, transport, uav_id: str, vehicle: VehicleConfig, sim_cfg: SimConfig, perception,
                  rng: np.random.Generator, clock):
@@ -48,6 +50,7 @@ class CameraPublisher:
         self._pending: collections.deque = collections.deque()
         self.seq = 0
         self.published = 0
+        self.image_filter = None
 
     def __call__(self, world) -> None:
         """Frame sink: render the world now (its capture time), publish what is due."""
@@ -57,6 +60,12 @@ class CameraPublisher:
                                   world.gimbal_angle, world.gimbal_rate, self.p_C_in_B, u.p_N_in_W, u.yaw_rad,
                                   u.v_N_in_W, u.omega_z)
             image = self.renderer.render(rw)
+            if self.image_filter is not None:
+                image = self.image_filter(image)
+            if image is None:
+                self.seq += 1
+                self.flush()
+                return
             self._pending.append(CameraFrame(stamp_s=world.stamp_s, image=image, seq=self.seq, source="sim_camera"))
             self.seq += 1
         self.flush()

@@ -182,6 +182,7 @@ class SimVehicle:
         self.command = (0.0, np.zeros(3))
         self.armed_time_s = 0.0
         self.entered_offboard = False
+        self.gimbal_stuck = False  # fault injection (sim.vehicle.faults): the servo ignores its commands
         self._last_sp_wall: float | None = None
         self._gap_max_s = 0.0
         self._flown_mode: px4.Px4Mode | None = None
@@ -190,7 +191,8 @@ class SimVehicle:
         self._accel_W = np.zeros(3)
         self.counts: Counter[str] = Counter({k: 0 for k in (
             "setpoints", "setpoints_rejected", "commands", "commands_unsupported", "other_target", "unhandled",
-            "hard_landings", "gimbal_not_in_control", "setup_signing_refused", "malformed", "params_refused")})
+            "hard_landings", "gimbal_not_in_control", "setup_signing_refused", "malformed", "params_refused",
+            "setpoints_out_of_envelope")})
         self.streams = {name: _Stream(rate) for name, rate in cfg.streams.model_dump().items()}
         self._builders = {
             "HEARTBEAT": self._heartbeat, "ATTITUDE": self._attitude, "ATTITUDE_QUATERNION": self._attitude_q,
@@ -271,7 +273,10 @@ class SimVehicle:
 
     def _gimbal_step(self, dt: float) -> None:
         kind, value = self.gimbal_cmd
-        if kind == "angle":
+        if self.gimbal_stuck:  # jammed: stops at once, whatever it is told
+            self.gimbal.set_rate(0.0)
+            self.gimbal.rate_rad_s = 0.0
+        elif kind == "angle":
             self.gimbal.set_rate(self.cfg.gimbal.angle_gain_per_s * (value - self.gimbal.angle_rad))
         else:
             self.gimbal.set_rate(value)
@@ -332,6 +337,11 @@ class SimVehicle:
             yaw = 0.0 if mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE else m.body_yaw_rate
             w = frames.frd_to_flu([m.body_roll_rate, m.body_pitch_rate, yaw])
             self.offboard_sp = ("rates", T, w)
+            # an independent check of the sender's sanitizer: normalized thrust in [0, 1], rates
+            # within the airframe's limit (the setpoint is flown as given, as PX4 would)
+            r_max = self.vehicle_cfg.quadrotor.body_rate_max_rad_s
+            if not 0.0 <= thrust_norm <= 1.0 or float(np.max(np.abs(w))) > r_max * (1.0 + 1e-6):
+                self.counts["setpoints_out_of_envelope"] += 1
         self.counts["setpoints"] += 1
         self.commander.setpoint_received(self.t_s)
         self._track_setpoint_gap()

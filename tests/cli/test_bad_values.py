@@ -67,6 +67,7 @@ KIND_OF_TYPE = {
     "telemetry_recording_id": "recording_id",
     "mavlink_connection": "mavlink_connection",
     "bounded_text": "text_256",
+    "fault_spec": "fault_spec",  # copa demo --fault (experiments/demo.py)
 }
 
 # (command..., option) -> kind, for options the walker cannot classify from their type
@@ -147,6 +148,7 @@ def bad_values(kind: str, action: argparse.Action, scratch: Path) -> list[str]:
         "recording_id": ["has space"],
         "mavlink_connection": ["nonsense:x", "udpin:10.1.2.3:14540"],
         "text_256": ["x" * 300],
+        "fault_spec": ["bogus-fault", "camera-drop:-1", "camera-drop:1:nan"],
     }[kind]
 
 
