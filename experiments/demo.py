@@ -66,6 +66,8 @@ def add_demo_parser(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--seed", type=seed_value, default=None, help="override the scenario's seed (default: its own)")
     d.add_argument("--headless", action="store_true",
                    help="no viewer even where a display exists: record to the .rrd (default: open the viewer if possible)")
+    d.add_argument("--no-recording", action="store_true",
+                   help="no Rerun telemetry at all (less CPU: tests, soak); default: viewer or recording")
     d.add_argument("--rrd", type=output_file, default=None, metavar="FILE",
                    help="write the merged recording of the three processes here (default: OUT/demo.rrd when no "
                         "viewer is shown)")
@@ -129,12 +131,12 @@ def run_demo(args) -> int:
         wiring["extra_vehicle_args"] = ["--fault-plan", str(files.plan)]
     viewer = None
     rerun_connect = rrd_dir = None
-    if not args.headless and _display():
+    if not args.headless and not args.no_recording and _display():
         try:
             viewer, rerun_connect = telemetry.spawn_viewer()
         except (OSError, RuntimeError) as err:
             print(f"copa demo: no viewer ({err}); recording to a file instead", file=sys.stderr)
-    if rerun_connect is None:
+    if rerun_connect is None and not args.no_recording:
         rrd_dir = out / "rrd"
     env = telemetry.session_env()
     flight = LoopbackFlight(scenario, args.uav_config, args.ugv_config, log_dir=out / "logs", rrd_dir=rrd_dir,
