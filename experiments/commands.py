@@ -33,8 +33,10 @@ def _bench_sections(text: str) -> list[str]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     from experiments.demo import add_demo_parser
+    from experiments.soak import add_soak_parser
 
     add_demo_parser(sub)
+    add_soak_parser(sub)
 
     exp = sub.add_parser("experiment", help="the paper's simulation experiments")
     exp_sub = exp.add_subparsers(dest="experiment", metavar="EXPERIMENT")
