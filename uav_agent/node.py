@@ -346,14 +346,17 @@ class UAVAgent:
         if change is None:
             return
         self.counts["mode_changes"] += 1
-        self.mode = a.mode
+        prev_mode, self.mode = self.mode, a.mode
         (log.warning if a.mode is not Mode.NOMINAL else log.info)("mode %s: %s", a.mode.value, a.text)
         try:
             self.link.set_system_status(MAV_STATE_OF_MODE[a.mode])
         except ValueError:
             pass
         if self.tele is not None:
-            self.tele.mode(now, a.mode.value, a.text)
+            if a.mode is not prev_mode or self.counts["mode_changes"] == 1:
+                self.tele.mode(now, a.mode.value, a.text)
+            else:  # same mode, other reasons: a text event all the same
+                self.tele.text(now, f"{a.mode.value}: {a.text}", "INFO" if a.mode is Mode.NOMINAL else "WARN")
         if a.mode is Mode.FAILSAFE and flying and inputs.fc_link_alive:
             self.sequencer.request_land(f"failsafe: {a.text}")
         with self._status_lock:
@@ -510,6 +513,7 @@ class UAVAgent:
         try:
             self.loop.run(cycle)
         finally:
+            self._cycle_started = None  # the loop has ended: nothing for the watchdog to report
             ph = self.sequencer.phase
             if self.cfg.flight.land_on_exit and ph in (Phase.PRESTREAM, Phase.OFFBOARD, Phase.FOLLOW, Phase.TAKEOFF,
                                                        Phase.WAIT_PILOT):
