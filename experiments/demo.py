@@ -176,7 +176,8 @@ def run_demo(args) -> int:
         ugv_statuses = list(flight.obs.ugv_statuses)
     fault_figures = summarize(files.event_logs(), truth, estimates, statuses, ugv_statuses, t_run_end or time.time())
     if not specs:
-        for k in ("faults", "targets", "setpoint_max_gap_outside_allowed_ms"):
+        for k in ("faults", "targets", "setpoint_max_gap_outside_allowed_ms",
+                  "vehicle_setpoint_max_gap_outside_allowed_ms"):
             fault_figures.pop(k)
     summary.update(fault_figures)
     if injector.errors:
@@ -222,7 +223,8 @@ def _print(s: dict) -> None:
             ("tracking RMSE", f"{s.get('rmse_m', float('nan')):.3f} m"),
             ("visibility", f"{100 * s.get('visibility_rate', float('nan')):.2f} %"),
             ("median image distance", f"{s.get('median_image_distance_px', float('nan')):.1f} px"),
-            ("longest setpoint gap", f"{s.get('setpoint_max_gap_ms', float('nan')):.0f} ms"),
+            ("longest setpoint gap", f"{s.get('setpoint_max_gap_ms', float('nan')):.0f} ms as received, "
+                                     f"{s.get('agent_setpoint_max_gap_ms', float('nan')):.0f} ms as sent"),
             ("MPC step p50 / p99", ms(s.get("mpc_step_ms"))), ("control cycle p50 / p99", ms(s.get("loop_ms"))),
             ("tag detection p50 / p99", ms(s.get("tag_detect_ms"))), ("exit codes", s.get("exit_codes")),
             ("recording", s.get("rrd") or s.get("viewer") or s.get("rrd_error", "-")),

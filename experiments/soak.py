@@ -9,9 +9,12 @@ gaps in the setpoint stream.
   the interval lies above zero and the fitted growth over the run exceeds both three standard
   deviations of the residuals and ``--min-growth-mb`` (default 2 MB: an allocator's step or a
   cache filling once is noise, a leak keeps climbing; 2 MB over 30 min is 4 MB/h).
-- Setpoints: the vehicle reports with each truth message (50 Hz) the longest gap between two
-  OFFBOARD setpoints since the previous one; their maximum, p99.9, and the number of gap events
-  above ``--gap-ms`` (consecutive reports above it are one event).
+- Setpoints, on both sides of the stream: the agent's statuses carry the longest gap between two
+  setpoints it sent since the previous status (``agent``: max, and the statuses whose gap
+  exceeds ``--gap-ms``; the target is judged here: the agent's stream); the vehicle reports with
+  each truth message (50 Hz) the longest gap between two OFFBOARD setpoints as it received them
+  (``vehicle``: max, p99, p99.9, events above ``--gap-ms``, consecutive reports being one event;
+  this side includes the simulator's own stalls on a loaded machine).
 
 Writes ``soak.json`` and ``soak.png`` (RSS over time with the fits; the gaps) in ``--out``; exits 1
 if a target is missed (growth beyond noise, a gap above ``--gap-ms``) or the flight did not last.
@@ -173,6 +176,7 @@ class _Collector:
         self.truth = 0
         self.lock = threading.Lock()
         self.last_status = None
+        self.agent_gaps: list[float] = []
 
     def __call__(self, kind: str, msg) -> None:
         with self.lock:
@@ -187,6 +191,8 @@ class _Collector:
                 self.phase = msg.phase
             elif kind == "statuses":
                 self.last_status = msg
+                if self.phase == "follow" and "setpoint_gap_recent_ms" in msg.counters:
+                    self.agent_gaps.append(1e-3 * msg.counters["setpoint_gap_recent_ms"])
 
 
 def run_soak(args) -> int:
@@ -245,7 +251,11 @@ def run_soak(args) -> int:
                         for n, s in samples.items()}
     result["min_growth_mb"] = args.min_growth_mb
     with col.lock:
-        result["setpoint_gaps"] = gap_stats(col.gaps, args.gap_ms)
+        ag = 1e3 * np.asarray(col.agent_gaps[1:], dtype=float)  # the first covers the time before following
+        result["setpoint_gaps"] = {
+            "agent": {"statuses": int(ag.size), "max_ms": float(ag.max()) if ag.size else None,
+                      "events_over_limit": int((ag > args.gap_ms).sum()), "limit_ms": args.gap_ms},
+            "vehicle": gap_stats(col.gaps, args.gap_ms)}
         result["visibility_rate"] = col.visible / col.truth if col.truth else None
         last = col.last_status
     if last is not None:
@@ -253,7 +263,7 @@ def run_soak(args) -> int:
             "pipeline_nonfinite_setpoints", "overruns", "loop_stalls", "setpoint_max_gap_ms", "estimator_resets",
             "publish_errors") if k in last.counters}
     growth_bad = [n for n, m in result["memory"].items() if m["beyond_noise"]]
-    gap_bad = result["setpoint_gaps"]["events_over_limit"] > 0
+    gap_bad = result["setpoint_gaps"]["agent"]["events_over_limit"] > 0
     result["targets"] = {"memory_within_noise": not growth_bad, "growing": growth_bad,
                          "no_gap_over_limit": not gap_bad}
     (out / "soak.json").write_text(json.dumps(result, indent=2, default=str) + "\n")
@@ -292,9 +302,10 @@ def plot(samples: dict, result: dict, gap_t: list, gaps: list, path: Path) -> No
     if gaps:
         t0 = gap_t[0]
         ax2.plot((np.array(gap_t) - t0) / 60.0, 1e3 * np.array(gaps), ".", ms=2)
-    ax2.axhline(result["setpoint_gaps"]["limit_ms"], color="r", lw=0.8)
+    ax2.axhline(result["setpoint_gaps"]["vehicle"]["limit_ms"], color="r", lw=0.8)
     ax2.set_xlabel("following (min)")
     ax2.set_ylabel("longest setpoint gap per 20 ms report (ms)")
+    ax2.set_title("setpoints as the vehicle received them")
     ax2.set_yscale("log")
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -308,6 +319,7 @@ def _print(r: dict) -> None:
         print(f"RSS {n:<8} {m['first_mb'] or 0:.0f} -> {m['last_mb'] or 0:.0f} MB, "
               + ("no fit" if s is None else f"{s:+.1f} MB/h (95% {ci[0]:+.1f}..{ci[1]:+.1f}), "
                                              f"{'GROWING' if m['beyond_noise'] else 'within noise'}"))
-    g = r["setpoint_gaps"]
-    print(f"setpoint gaps: max {g['max_ms']} ms, p99.9 {g['p999_ms']} ms, {g['events_over_limit']} over "
-          f"{g['limit_ms']:g} ms")
+    a, v = r["setpoint_gaps"]["agent"], r["setpoint_gaps"]["vehicle"]
+    print(f"setpoint gaps as sent: max {a['max_ms']} ms, {a['events_over_limit']} status intervals over "
+          f"{a['limit_ms']:g} ms; as received: max {v['max_ms']} ms, p99.9 {v['p999_ms']} ms, "
+          f"{v['events_over_limit']} over {v['limit_ms']:g} ms")

@@ -64,6 +64,7 @@ ROLE = "uav"
 LOOP_WINDOW = 1000  # control cycles kept for the loop-time percentiles in the status notes
 MAV_STATE_OF_MODE = {Mode.NOMINAL: "ACTIVE", Mode.DEGRADED: "CRITICAL", Mode.FAILSAFE: "EMERGENCY"}
 WATCHDOG_PERIOD_S = 0.01
+SETPOINT_GAP_REPORT_S = 0.1  # setpoint gaps longer than this are counted (the fault matrix's target)
 
 
 class ReferenceClock:
@@ -133,7 +134,7 @@ class UAVAgent:
         # before the subscriptions: their callbacks count from the first message on
         self.counts = {"setpoints": 0, "setpoints_refused": 0, "ugv_invalid": 0, "commands": 0, "frames_in": 0,
                        "mode_changes": 0, "overruns": 0, "link_errors": 0, "loop_stalls": 0, "attitude_late": 0,
-                       "publish_errors": 0}
+                       "publish_errors": 0, "setpoint_gaps_over_100ms": 0}
         self._frame_rx: float | None = None  # receipt of the newest camera frame (node clock)
         self._ugv_last_rx: float | None = None
         rid = cfg.robot_id
@@ -141,7 +142,7 @@ class UAVAgent:
         self.pub_plan = transport.publisher(topic("uav_plan"), rid)
         self.pub_forecast = transport.publisher(topic("uav_forecast"), rid)
         self.status = StatusReporter(f"{ROLE}/{rid}", transport.publisher(topic("uav_status"), rid),
-                                     cfg.publish.status_period_s, self.counters, notes=self.notes,
+                                     cfg.publish.status_period_s, self._status_counters, notes=self.notes,
                                      loop_rate_hz=self._loop_rate, clock=clock, logger=log)
         self.ugv_sub = transport.subscribe(topic("ugv_motion"), cfg.ugv_id, on_message=self._on_ugv)
         self.cmd_sub = transport.subscribe(topic("uav_command"), rid, on_message=self._on_command)
@@ -174,6 +175,8 @@ class UAVAgent:
         self._stalled_since: float | None = None
         self._status_lock = threading.Lock()
         self._last_publish_error_log = -math.inf
+        self._last_sp_mono: float | None = None  # when the last setpoint left (monotonic s)
+        self._sp_gap_recent_s = 0.0  # the longest gap between setpoints sent since the last status
 
     # ------------------------------------------------------------------ inputs (other threads)
 
@@ -282,6 +285,8 @@ class UAVAgent:
         cmd = p.step(now)
         obs = p.last_observation
         streaming = self.sequencer.streaming
+        if not streaming:
+            self._last_sp_mono = None  # a stream that starts again has no gap to report
         if obs is None:
             self._no_state_since = self._no_state_since or now
         else:
@@ -295,6 +300,8 @@ class UAVAgent:
                 if streaming:
                     ok = self.link.send_rates_thrust(cmd.thrust_mps2, cmd.omega_B)
                     self.counts["setpoints" if ok else "setpoints_refused"] += 1
+                    if ok:
+                        self._setpoint_sent()
                 if self.link.gimbal is not None:
                     rate = cmd.gimbal_rate if obs is not None else self._search_rate()
                     self.link.gimbal.set_rate(rate)
@@ -305,6 +312,25 @@ class UAVAgent:
         self._publish(now, obs, cmd)
         with self._status_lock:
             self.status.maybe_publish(now)
+
+    def _setpoint_sent(self) -> None:
+        """The gap since the previous setpoint as sent (the agent's side of the stream: what the
+        vehicle sees adds the transport and, in simulation, the simulator's own stalls)."""
+        t = time.monotonic()
+        if self._last_sp_mono is not None:
+            gap = t - self._last_sp_mono
+            self._sp_gap_recent_s = max(self._sp_gap_recent_s, gap)
+            if gap > SETPOINT_GAP_REPORT_S:
+                self.counts["setpoint_gaps_over_100ms"] += 1
+        self._last_sp_mono = t
+
+    def _status_counters(self) -> dict[str, int]:
+        """The status message's counters: ``counters()`` and the longest setpoint gap since the
+        previous status (``setpoint_gap_recent_ms``, reset by each status)."""
+        c = self.counters()
+        c["setpoint_gap_recent_ms"] = int(round(1e3 * self._sp_gap_recent_s))
+        self._sp_gap_recent_s = 0.0
+        return c
 
     def _search_rate(self) -> float:
         """No relative state yet: sweep the gimbal slowly between its limits to find the bundle."""

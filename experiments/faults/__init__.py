@@ -50,7 +50,8 @@ def summarize(event_logs: list[Path], truth: list, estimates: list, statuses: li
     veh = vehicle_counters(events)
     nonfinite = int(uav.get("pipeline_nonfinite_setpoints", 0))
     envelope = int(veh.get("vehicle_setpoints_out_of_envelope", 0))
-    gap_out = gap_outside_allowed_ms(tl, windows_from_events(events), t_run_end)
+    windows = windows_from_events(events)
+    gap_out = gap_outside_allowed_ms(tl, windows, t_run_end)
     out = {
         "faults": faults,
         "nonfinite_setpoints": nonfinite,
@@ -59,6 +60,9 @@ def summarize(event_logs: list[Path], truth: list, estimates: list, statuses: li
         "vehicle_setpoints_rejected": int(veh.get("vehicle_setpoints_rejected", 0)),
         "rejected_messages": rejected_messages({"uav": uav, "ugv": ugv}),
         "setpoint_max_gap_outside_allowed_ms": gap_out,
+        "vehicle_setpoint_max_gap_outside_allowed_ms": gap_outside_allowed_ms(tl, windows, t_run_end, "vehicle"),
+        "agent_setpoint_max_gap_ms": 1e3 * max((g for _, g in tl.agent_gaps), default=0.0),
+        "agent_setpoint_gaps_over_100ms": int(uav.get("setpoint_gaps_over_100ms", 0)),
     }
     out["targets"] = targets(faults, nonfinite + out["vehicle_setpoints_rejected"], envelope, gap_out)
     return out

@@ -11,8 +11,11 @@ the observer received (the agent's statuses and estimates, the simulator's truth
   and the agent's mode is nominal again while it follows and the vehicle flies OFFBOARD (its
   estimates, the truth) before the next fault starts or the run ends; with ``visible_after_ms`` /
   ``nominal_after_ms`` (0 when it never stopped);
-- ``setpoint_max_gap_ms`` over [start, end + ``GAP_TAIL_S``] from the vehicle's truth messages
-  (each carries the longest gap between OFFBOARD setpoints since the previous one);
+- ``setpoint_max_gap_ms`` over [start, end + ``GAP_TAIL_S``]: the agent's side of the stream (its
+  statuses carry the longest gap between two setpoints sent since the previous status); and
+  ``vehicle_setpoint_max_gap_ms``, as the simulated vehicle received them (each truth message
+  carries the longest gap since the previous one; this includes the simulator's own stalls on a
+  loaded machine, which a real autopilot's receive thread would not have);
 - ``outcome``: what the vehicle did (its PX4 mode at the end of the window) and, for a fault that
   ends the flight (``fc-link-loss`` longer than COM_OF_LOSS_T), whether its failsafe landed it.
 
@@ -69,11 +72,16 @@ def windows_from_events(events: list[dict]) -> list[Window]:
 class Timeline:
     """What the observer saw, as ``Series``: ``status`` (t, reason codes) of the UAV agent;
     ``modes`` (t, mode, phase) of its estimates; ``truth`` (t, visible, gap_s, px4_mode);
-    ``counters`` (t, {name: int}) of its statuses. Each given as an iterable of rows."""
+    ``counters`` (t, {name: int}) of its statuses; ``agent_gaps`` (t, gap_s): the longest gap
+    between setpoints sent since the previous status. Each given as an iterable of rows."""
 
-    def __init__(self, status, modes, truth, counters=()):
+    def __init__(self, status, modes, truth, counters=(), agent_gaps=None):
         self.status, self.modes = Series(status), Series(modes)
         self.truth, self.counters = Series(truth), Series(counters)
+        if agent_gaps is None:
+            agent_gaps = [(t, 1e-3 * c["setpoint_gap_recent_ms"]) for t, c in self.counters
+                          if "setpoint_gap_recent_ms" in c]
+        self.agent_gaps = Series(agent_gaps)
 
     @classmethod
     def from_messages(cls, truth: list, estimates: list, statuses: list) -> "Timeline":
@@ -151,8 +159,12 @@ def recovery(w: Window, tl: Timeline, until: float) -> dict:
     return out
 
 
-def max_gap_ms(tl: Timeline, t0: float, t1: float) -> float:
-    gaps = [x[2] for x in tl.truth if t0 <= x[0] <= t1]
+def max_gap_ms(tl: Timeline, t0: float, t1: float, side: str = "agent") -> float:
+    """The longest setpoint gap reported in [t0, t1] (ms), by the agent or the vehicle."""
+    if side == "agent":
+        gaps = [x[1] for x in tl.agent_gaps if t0 <= x[0] <= t1]
+    else:
+        gaps = [x[2] for x in tl.truth if t0 <= x[0] <= t1]
     return 1e3 * max(gaps) if gaps else 0.0
 
 
@@ -165,6 +177,7 @@ def score_window(w: Window, tl: Timeline, until: float) -> dict:
     out.update(detection(w, tl, kind.signal, until))
     out.update(recovery(w, tl, until))
     out["setpoint_max_gap_ms"] = max_gap_ms(tl, w.t_start, end + GAP_TAIL_S)
+    out["vehicle_setpoint_max_gap_ms"] = max_gap_ms(tl, w.t_start, end + GAP_TAIL_S, "vehicle")
     last = _before(tl.truth, min(until, end + RECOVERY_S))
     out["vehicle_mode_after"] = last[3] if last is not None else None
     if not kind.transient:
@@ -206,10 +219,14 @@ def score_faults(events: list[dict], tl: Timeline, t_run_end: float) -> list[dic
     return out
 
 
-def gap_outside_allowed_ms(tl: Timeline, windows: list[Window], t_end: float) -> float:
-    """The longest setpoint gap outside the windows of faults allowed to gap (``GAP_ALLOWED``)."""
+def gap_outside_allowed_ms(tl: Timeline, windows: list[Window], t_end: float, side: str = "agent") -> float:
+    """The longest setpoint gap outside the windows of faults allowed to gap (``GAP_ALLOWED``),
+    on the agent's side (default) or as the vehicle received them. A status that closes an
+    interval overlapping an allowed window counts as inside it."""
     allowed = [(w.t_start, (w.t_end or t_end) + GAP_TAIL_S) for w in windows if w.name in GAP_ALLOWED]
-    gaps = [x[2] for x in tl.truth if not any(a <= x[0] <= b for a, b in allowed)]
+    rows = [(x[0], x[1]) for x in tl.agent_gaps] if side == "agent" else [(x[0], x[2]) for x in tl.truth]
+    slack = 1.0 if side == "agent" else 0.0  # a status covers up to a status period before it
+    gaps = [g for t, g in rows if not any(a <= t <= b + slack for a, b in allowed)]
     return 1e3 * max(gaps) if gaps else 0.0
 
 

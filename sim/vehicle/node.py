@@ -4,7 +4,8 @@
 transport, the UGV of ``sim.ugv_node.SimUGVNode`` (its encoder ticks and truth published over Zenoh
 exactly as ``copa sim ugv`` does). One ``RateLoop`` at the physics rate (``SimConfig.rates``); each
 tick runs every physics step due by the monotonic clock (after a stall of more than
-``MAX_CATCH_UP_S`` the schedule is re-anchored: simulated time slows, never jumps), with the
+``MAX_CATCH_UP_S`` the schedule is re-anchored: simulated time slows, never jumps; the stamps stay on
+the wall clock), with the
 incoming MAVLink handled before and the telemetry that is due sent after each step. Overruns are
 counted by the loop; ``stop`` (SIGINT / SIGTERM in the CLI) ends it within one period.
 
@@ -38,7 +39,9 @@ from uav_agent.mavlink import px4
 
 log = logging.getLogger(__name__)
 
-MAX_CATCH_UP_S = 0.5
+MAX_CATCH_UP_S = 0.15  # behind real time by more than this, the schedule is re-anchored: a loaded machine then
+# slows simulated time instead of delivering frames and attitude ever later (the agent's estimator drops
+# measurements older than 0.3 s; at 0.5 s behind, every frame of a starved run was useless to it)
 DUE_EPS = 1e-3
 HOUSEKEEPING_S = 1.0
 FrameSink = Callable[[WorldState], None]

@@ -154,6 +154,7 @@ class SimVehicle:
         self.t_s = 0.0
         self._wall = wall_clock
         self.t0_wall_s = wall_clock()
+        self._t0_wall_boot_s = self.t0_wall_s
         g0 = cfg.ground_z_m
         if cfg.start == "air":
             self.plant = QuadrotorPlant(vehicle.quadrotor, sim_cfg.quadrotor, init.p_B_in_W, init.v_B_in_W, init.q_W_B)
@@ -596,8 +597,14 @@ class SimVehicle:
             if stream.due(self.t_s):
                 self.endpoint.send(self._builders[name]())
 
+    def _boot_s(self) -> float:
+        """The autopilot's time since boot (s): simulated time, moved on by every re-anchor of the
+        real-time loop (``t0_wall_s`` shifts then): it stays on the wall clock, like the stamps of
+        the frames and the truth, as a real autopilot's clock never pauses when its host stalls."""
+        return self.t0_wall_s - self._t0_wall_boot_s + self.t_s
+
     def _boot_ms(self) -> int:
-        return int(self.t_s * 1e3) & 0xFFFFFFFF
+        return int(self._boot_s() * 1e3) & 0xFFFFFFFF
 
     def _heartbeat(self):
         c = self.commander
@@ -643,7 +650,7 @@ class SimVehicle:
         mag = frames.flu_to_frd(R.T @ np.array([0.02, 0.21, -0.43]))  # Zurich-like field in ENU, gauss
         alt = self.cfg.home.alt_amsl_m + s.p_B_in_W[2] - self.cfg.ground_z_m
         pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
-        return self.mav.highres_imu_encode(int(self.t_s * 1e6), *map(float, acc), *map(float, w), *map(float, mag),
+        return self.mav.highres_imu_encode(int(self._boot_s() * 1e6), *map(float, acc), *map(float, w), *map(float, mag),
                                            pressure_hpa, 0.0, alt, 25.0, 0x1FFF)
 
     def _local_position(self):
@@ -674,7 +681,7 @@ class SimVehicle:
         alt = self.cfg.home.alt_amsl_m + hp[2] - self.cfg.ground_z_m
         x, y, z = frames.w_to_ned(hp)
         return self.mav.home_position_encode(lat, lon, int(alt * 1e3), x, y, z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                                             int(self.t_s * 1e6))
+                                             int(self._boot_s() * 1e6))
 
     def _ext_sys_state(self):
         c = self.commander

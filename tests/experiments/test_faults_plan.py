@@ -129,9 +129,10 @@ def status(t, *codes):
     return (T0 + t, frozenset(codes))
 
 
-def timeline(statuses, modes, truth, counters=()):
+def timeline(statuses, modes, truth, counters=(), agent_gaps=None):
     return Timeline([status(t, *c) for t, *c in statuses], [(T0 + t, m, p) for t, m, p in modes],
-                    [(T0 + t, v, g, pm) for t, v, g, pm in truth], [(T0 + t, c) for t, c in counters])
+                    [(T0 + t, v, g, pm) for t, v, g, pm in truth], [(T0 + t, c) for t, c in counters],
+                    None if agent_gaps is None else [(T0 + t, g) for t, g in agent_gaps])
 
 
 def nominal_run(t_end=20.0, dt=0.02):
@@ -194,7 +195,8 @@ def test_a_whole_run_scores_each_fault_and_judges_the_targets():
     truth = [(t, v, 0.35 if abs(t - 12.4) < 0.01 else (0.15 if abs(t - 20.0) < 0.01 else g), pm)
              for t, v, g, pm in truth]  # a 350 ms gap in the stall's window, a 150 ms one outside
     statuses = [(0.0,), (5.21, "ugv_stale"), (6.5,), (12.11, "loop_stall"), (12.5,)]
-    tl = timeline(statuses, modes, truth)
+    agent = [(float(k), 0.012) for k in range(30)] + [(12.6, 0.31), (21.0, 0.13)]  # per status: since the last
+    tl = timeline(statuses, modes, truth, agent_gaps=sorted(agent))
     ev = [{"name": "ugv-link-loss", "event": "start", "wall_s": T0 + 5.0, "start_s": 5, "duration_s": 1},
           {"name": "ugv-link-loss", "event": "end", "wall_s": T0 + 6.0, "start_s": 5, "duration_s": 1},
           {"name": "uav-loop-stall", "event": "start", "wall_s": T0 + 12.0, "start_s": 12, "duration_s": 0.3},
@@ -203,10 +205,13 @@ def test_a_whole_run_scores_each_fault_and_judges_the_targets():
     assert [f["name"] for f in faults] == ["ugv-link-loss", "uav-loop-stall"]
     assert faults[0]["detected_after_ms"] == pytest.approx(210.0) and faults[0]["recovered"]
     assert faults[1]["detected_after_ms"] == pytest.approx(110.0)
-    assert faults[1]["setpoint_max_gap_ms"] == pytest.approx(350.0)
-    gap_out = gap_outside_allowed_ms(tl, windows_from_events(ev), T0 + 30)
-    assert gap_out == pytest.approx(150.0)  # the stall's own gap is allowed, the other is not
-    t = targets(faults, 0, 0, gap_out)
+    assert faults[1]["setpoint_max_gap_ms"] == pytest.approx(310.0)  # as sent
+    assert faults[1]["vehicle_setpoint_max_gap_ms"] == pytest.approx(350.0)  # as received
+    ws = windows_from_events(ev)
+    assert gap_outside_allowed_ms(tl, ws, T0 + 30, "vehicle") == pytest.approx(150.0)  # the stall's is allowed
+    gap_out = gap_outside_allowed_ms(tl, ws, T0 + 30)
+    assert gap_out == pytest.approx(130.0)
+    t = targets(faults, 0, 0, gap_out)  # 130 ms outside the stall: missed
     assert t["detected_within_250ms"] and t["transient_recovered"] and t["zero_bad_setpoints"]
     assert not t["gap_within_100ms"]
     assert not targets(faults, 1, 0, 0.0)["zero_bad_setpoints"]
@@ -246,9 +251,11 @@ def test_summarize_reads_the_event_logs_and_the_vehicles_counters(tmp_path):
     truth = [NS(stamp_s=T0 + i * 0.02, visible=True, offboard_setpoint_gap_max_s=0.01, mode="OFFBOARD")
              for i in range(500)]
     est = [NS(stamp_s=T0 + i * 0.02, mode="nominal", phase="follow") for i in range(500)]
-    st = [NS(stamp_s=T0 + 5.16, notes={"reasons": "camera_silent"}, counters={"pipeline_nonfinite_setpoints": 0}),
-          NS(stamp_s=T0 + 6.2, notes={"reasons": ""}, counters={"pipeline_nonfinite_setpoints": 0})]
+    st = [NS(stamp_s=T0 + 5.16, notes={"reasons": "camera_silent"},
+             counters={"pipeline_nonfinite_setpoints": 0, "setpoint_gap_recent_ms": 12}),
+          NS(stamp_s=T0 + 6.2, notes={"reasons": ""},
+             counters={"pipeline_nonfinite_setpoints": 0, "setpoint_gap_recent_ms": 15})]
     out = summarize([tmp_path / "a.events.jsonl"], truth, est, st, [], T0 + 10.0)
     assert out["faults"][0]["detected_after_ms"] == pytest.approx(160.0)
     assert out["nonfinite_setpoints"] == 0 and out["envelope_violations"] == 0
-    assert out["targets"]["detected_within_250ms"]
+    assert out["targets"]["detected_within_250ms"] and out["agent_setpoint_max_gap_ms"] == pytest.approx(15.0)

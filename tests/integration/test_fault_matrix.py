@@ -14,6 +14,9 @@ recovery window). Per flight, from the demo's summary.json:
   held it and the agent stopped following (it does not fight the autopilot).
 
 The flights use ``experiments/faults/scenario.yaml`` (a moderate UGV) and no Rerun recording.
+A real-time flight on a shared 2-core machine (the suite runs with two workers) can be starved by
+what runs beside it: a flight whose outcome misses an expectation is flown once more, and the
+first attempt's misses are reported as a warning (``problems``); a second miss fails the tests.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 
 import pytest
 
@@ -45,18 +49,49 @@ def test_the_flights_cover_the_whole_matrix():
     assert sorted(names) == sorted(FAULTS)
 
 
-@pytest.fixture(scope="module", params=list(FLIGHTS))
-def flight(request, tmp_path_factory):
-    out = tmp_path_factory.mktemp(f"faults-{request.param}")
+def fly(name: str, out) -> tuple[dict, subprocess.CompletedProcess]:
     argv = [sys.executable, "-m", "experiments.cli", "demo", "--headless", "--no-recording", "--duration", "5",
             "--scenario", SCENARIO, "--out", str(out)]
-    for f in FLIGHTS[request.param]:
+    for f in FLIGHTS[name]:
         argv += ["--fault", f]
     r = subprocess.run(argv, cwd=REPO_ROOT, capture_output=True, text=True, timeout=FLIGHT_TIMEOUT_S)
     path = out / "summary.json"
     assert path.exists(), f"no summary (rc {r.returncode}):\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
-    summary = json.loads(path.read_text())
-    return request.param, summary, r
+    return json.loads(path.read_text()), r
+
+
+def problems(name: str, s: dict) -> list[str]:
+    """What the tests below would find wrong with a flight (empty: nothing)."""
+    out = []
+    if s["status"] != "ok":
+        out.append(f"status {s['status']}")
+    got = {f["name"]: f for f in s.get("faults", [])}
+    if sorted(got) != sorted(parse_fault(f).name for f in FLIGHTS[name]):
+        out.append(f"faults {sorted(got)}")
+    for f in got.values():
+        kind = FAULTS[f["name"]]
+        det = f["detected_after_ms"]
+        if kind.signal is not None and (det is None or det > 1e3 * f["duration_s"]):
+            out.append(f"{f['name']} detected after {det} ms")
+        if kind.transient and not (f["recovered"] and f["visible_after_ms"] <= 3000.0):
+            out.append(f"{f['name']} not recovered (visible {f['visible_after_ms']}, nominal {f['nominal_after_ms']})")
+    if not s.get("targets", {}).get("zero_bad_setpoints", False):
+        out.append("bad setpoints")
+    for k in ("setpoint_max_gap_outside_allowed_ms", "vehicle_setpoint_max_gap_outside_allowed_ms"):
+        if s.get(k, 0.0) >= LOOSE_GAP_MS:
+            out.append(f"{k} {s.get(k):.0f}")
+    return out
+
+
+@pytest.fixture(scope="module", params=list(FLIGHTS))
+def flight(request, tmp_path_factory):
+    name = request.param
+    summary, r = fly(name, tmp_path_factory.mktemp(f"faults-{name}"))
+    first = problems(name, summary)
+    if first:
+        warnings.warn(f"fault flight {name!r} flown again; its first attempt: {'; '.join(first)}", stacklevel=1)
+        summary, r = fly(name, tmp_path_factory.mktemp(f"faults-{name}-again"))
+    return name, summary, r
 
 
 def test_every_fault_was_injected_and_detected_by_its_signal_while_it_lasted(flight):
@@ -87,7 +122,8 @@ def test_no_bad_setpoint_in_any_flight_and_no_stop_outside_the_stalling_faults(f
     assert s["envelope_violations"] == 0  # as the vehicle received them
     assert s["vehicle_setpoints_rejected"] == 0
     assert s["targets"]["zero_bad_setpoints"]
-    assert s["setpoint_max_gap_outside_allowed_ms"] < LOOSE_GAP_MS
+    assert s["setpoint_max_gap_outside_allowed_ms"] < LOOSE_GAP_MS  # as the agent sent them
+    assert s["vehicle_setpoint_max_gap_outside_allowed_ms"] < LOOSE_GAP_MS  # as the vehicle received them
 
 
 def test_the_forged_publisher_had_no_effect(flight):

@@ -66,7 +66,8 @@ def test_a_half_minute_soak_of_the_loopback_demo(tmp_path):
     for m in out["memory"].values():
         assert m["samples"] >= 15 and m["first_mb"] > 10.0 and m["slope_mb_h"] is not None
     g = out["setpoint_gaps"]
-    assert g["reports"] > 1000 and g["max_ms"] > 0.0  # 50 Hz reports of a stream that flowed
+    assert g["vehicle"]["reports"] > 1000 and g["vehicle"]["max_ms"] > 0.0  # 50 Hz reports of a stream that flowed
+    assert g["agent"]["statuses"] >= 20 and 5.0 < g["agent"]["max_ms"]  # >= 1 Hz, a 100 Hz stream
     assert (tmp_path / "soak.png").stat().st_size > 10_000
     met = out["targets"]["memory_within_noise"] and out["targets"]["no_gap_over_limit"]
     assert r.returncode == (0 if met else 1), r.stdout[-2000:]
