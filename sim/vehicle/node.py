@@ -4,7 +4,8 @@
 transport, the UGV of ``sim.ugv_node.SimUGVNode`` (its encoder ticks and truth published over Zenoh
 exactly as ``copa sim ugv`` does). One ``RateLoop`` at the physics rate (``SimConfig.rates``); each
 tick runs every physics step due by the monotonic clock (after a stall of more than
-``MAX_CATCH_UP_S`` the schedule is re-anchored: simulated time slows, never jumps), with the
+``MAX_CATCH_UP_S`` the schedule is re-anchored: simulated time slows, never jumps; the stamps stay on
+the wall clock), with the
 incoming MAVLink handled before and the telemetry that is due sent after each step. Overruns are
 counted by the loop; ``stop`` (SIGINT / SIGTERM in the CLI) ends it within one period.
 
@@ -38,7 +39,9 @@ from uav_agent.mavlink import px4
 
 log = logging.getLogger(__name__)
 
-MAX_CATCH_UP_S = 0.5
+MAX_CATCH_UP_S = 0.15  # behind real time by more than this, the schedule is re-anchored: a loaded machine then
+# slows simulated time instead of delivering frames and attitude ever later (the agent's estimator drops
+# measurements older than 0.3 s; at 0.5 s behind, every frame of a starved run was useless to it)
 DUE_EPS = 1e-3
 HOUSEKEEPING_S = 1.0
 FrameSink = Callable[[WorldState], None]
@@ -104,8 +107,7 @@ class SimVehicleNode:
         limit = max(1, int(MAX_CATCH_UP_S / self.dt))
         if due > limit:
             self._t0 += (due - 1) * self.dt
-            # the wall-clock stamps (camera frames, truth) follow: t_sim slows, its stamps stay real time
-            self.vehicle.t0_wall_s += (due - 1) * self.dt
+            self.vehicle.t0_wall_s += (due - 1) * self.dt  # stamps stay on the wall clock (frames, truth)
             self.reanchored += 1
             log.warning("sim vehicle fell %.2f s behind real time: re-anchored", due * self.dt)
             due = 1
@@ -224,16 +226,22 @@ def attach_outputs(node: SimVehicleNode, vehicle: VehicleConfig, sim_cfg: SimCon
 
 def main(scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, cfg: VehicleSimConfig,
          transport: Transport | None, robot_id: str, duration_s: float | None = None,
-         stop: threading.Event | None = None, outputs: VehicleOutputs | None = None) -> int:
+         stop: threading.Event | None = None, outputs: VehicleOutputs | None = None,
+         fault_plan: str | None = None) -> int:
     """Run the simulated vehicle (the caller owns and closes the transport); returns 0.
     ``outputs``: the camera / truth / telemetry outputs (default: camera and truth on when there
-    is a transport)."""
+    is a transport). ``fault_plan``: a fault plan file (``sim.vehicle.faults``; default none)."""
     if transport is not None:
         transport.declare_liveliness(VEHICLE_ROLE, robot_id)
     node = SimVehicleNode(scenario, vehicle, sim_cfg, cfg, transport, robot_id)
     closables = []
     if transport is not None:
         closables = attach_outputs(node, vehicle, sim_cfg, outputs or VehicleOutputs(), scenario.streams()["camera"])
+    faults = None
+    if fault_plan is not None:
+        from sim.vehicle.faults import VehicleFaults
+
+        faults = VehicleFaults(fault_plan, seed=scenario.seed).attach(node)
     ep = cfg.endpoint
     log.info("sim vehicle: MAVLink on udp %s:%d -> %s:%d (system %d%s), start %s, scenario %s (%.0f s)%s",
              node.endpoint.listen_addr[0], node.endpoint.listen_addr[1], ep.send_to_host, ep.send_to_port,
@@ -242,6 +250,8 @@ def main(scenario: Scenario, vehicle: VehicleConfig, sim_cfg: SimConfig, cfg: Ve
     try:
         stats = node.run(stop=stop, duration_s=duration_s)
     finally:
+        if faults is not None:
+            faults.close(node.counters())
         node.close()
         for c in closables:
             c.close()

@@ -154,6 +154,7 @@ class SimVehicle:
         self.t_s = 0.0
         self._wall = wall_clock
         self.t0_wall_s = wall_clock()
+        self._t0_wall_boot_s = self.t0_wall_s
         g0 = cfg.ground_z_m
         if cfg.start == "air":
             self.plant = QuadrotorPlant(vehicle.quadrotor, sim_cfg.quadrotor, init.p_B_in_W, init.v_B_in_W, init.q_W_B)
@@ -182,6 +183,7 @@ class SimVehicle:
         self.command = (0.0, np.zeros(3))
         self.armed_time_s = 0.0
         self.entered_offboard = False
+        self.gimbal_stuck = False  # fault injection (sim.vehicle.faults): the servo ignores its commands
         self._last_sp_wall: float | None = None
         self._gap_max_s = 0.0
         self._flown_mode: px4.Px4Mode | None = None
@@ -190,7 +192,8 @@ class SimVehicle:
         self._accel_W = np.zeros(3)
         self.counts: Counter[str] = Counter({k: 0 for k in (
             "setpoints", "setpoints_rejected", "commands", "commands_unsupported", "other_target", "unhandled",
-            "hard_landings", "gimbal_not_in_control", "setup_signing_refused", "malformed", "params_refused")})
+            "hard_landings", "gimbal_not_in_control", "setup_signing_refused", "malformed", "params_refused",
+            "setpoints_out_of_envelope")})
         self.streams = {name: _Stream(rate) for name, rate in cfg.streams.model_dump().items()}
         self._builders = {
             "HEARTBEAT": self._heartbeat, "ATTITUDE": self._attitude, "ATTITUDE_QUATERNION": self._attitude_q,
@@ -271,7 +274,10 @@ class SimVehicle:
 
     def _gimbal_step(self, dt: float) -> None:
         kind, value = self.gimbal_cmd
-        if kind == "angle":
+        if self.gimbal_stuck:  # jammed: stops at once, whatever it is told
+            self.gimbal.set_rate(0.0)
+            self.gimbal.rate_rad_s = 0.0
+        elif kind == "angle":
             self.gimbal.set_rate(self.cfg.gimbal.angle_gain_per_s * (value - self.gimbal.angle_rad))
         else:
             self.gimbal.set_rate(value)
@@ -332,6 +338,11 @@ class SimVehicle:
             yaw = 0.0 if mask & mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE else m.body_yaw_rate
             w = frames.frd_to_flu([m.body_roll_rate, m.body_pitch_rate, yaw])
             self.offboard_sp = ("rates", T, w)
+            # an independent check of the sender's sanitizer: normalized thrust in [0, 1], rates
+            # within the airframe's limit (the setpoint is flown as given, as PX4 would)
+            r_max = self.vehicle_cfg.quadrotor.body_rate_max_rad_s
+            if not 0.0 <= thrust_norm <= 1.0 or float(np.max(np.abs(w))) > r_max * (1.0 + 1e-6):
+                self.counts["setpoints_out_of_envelope"] += 1
         self.counts["setpoints"] += 1
         self.commander.setpoint_received(self.t_s)
         self._track_setpoint_gap()
@@ -586,8 +597,14 @@ class SimVehicle:
             if stream.due(self.t_s):
                 self.endpoint.send(self._builders[name]())
 
+    def _boot_s(self) -> float:
+        """The autopilot's time since boot (s): simulated time, moved on by every re-anchor of the
+        real-time loop (``t0_wall_s`` shifts then): it stays on the wall clock, like the stamps of
+        the frames and the truth, as a real autopilot's clock never pauses when its host stalls."""
+        return self.t0_wall_s - self._t0_wall_boot_s + self.t_s
+
     def _boot_ms(self) -> int:
-        return int(self.t_s * 1e3) & 0xFFFFFFFF
+        return int(self._boot_s() * 1e3) & 0xFFFFFFFF
 
     def _heartbeat(self):
         c = self.commander
@@ -633,7 +650,7 @@ class SimVehicle:
         mag = frames.flu_to_frd(R.T @ np.array([0.02, 0.21, -0.43]))  # Zurich-like field in ENU, gauss
         alt = self.cfg.home.alt_amsl_m + s.p_B_in_W[2] - self.cfg.ground_z_m
         pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
-        return self.mav.highres_imu_encode(int(self.t_s * 1e6), *map(float, acc), *map(float, w), *map(float, mag),
+        return self.mav.highres_imu_encode(int(self._boot_s() * 1e6), *map(float, acc), *map(float, w), *map(float, mag),
                                            pressure_hpa, 0.0, alt, 25.0, 0x1FFF)
 
     def _local_position(self):
@@ -664,7 +681,7 @@ class SimVehicle:
         alt = self.cfg.home.alt_amsl_m + hp[2] - self.cfg.ground_z_m
         x, y, z = frames.w_to_ned(hp)
         return self.mav.home_position_encode(lat, lon, int(alt * 1e3), x, y, z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                                             int(self.t_s * 1e6))
+                                             int(self._boot_s() * 1e6))
 
     def _ext_sys_state(self):
         c = self.commander
