@@ -53,7 +53,7 @@ import numpy as np
 from common import telemetry as T
 from common.config import CameraConfig, GimbalConfig
 from common.rotations import R_C_B, quat_to_rot, quat_wxyz_to_xyzw
-from common.telemetry import Telemetry, log_scalars, log_series_styles, log_text, text_event
+from common.telemetry import Telemetry, log_scalars, log_series_styles, text_event
 
 NX = 13  # common.model's state size (kept literal: telemetry must not build the CasADi model)
 MODE_LEVELS = {"nominal": "INFO", "degraded": "WARN", "failsafe": "ERROR"}
