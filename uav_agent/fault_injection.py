@@ -323,10 +323,10 @@ class UAVFaultInjector:
 
     def install(self, controller) -> None:
         if "mpc-nan" in self.schedule.names():
-            mpc = getattr(controller, "solver", None)
-            if mpc is None or not hasattr(mpc, "_solver"):
+            qp = getattr(getattr(controller, "solver", None), "qp", None)  # MPCSolver's OSQPQP
+            if qp is None or not hasattr(qp, "_solver"):
                 raise ValueError("fault mpc-nan needs an MPC controller")
-            mpc._solver = _FaultySolver(mpc._solver, lambda: self.schedule.active("mpc-nan"))
+            qp._solver = _FaultySolver(qp._solver, lambda: self.schedule.active("mpc-nan"))
             self.installed.append("mpc-nan")
 
     def before_step(self, now_s: float, clock: Callable[[], float] = time.time) -> None:
