@@ -13,7 +13,6 @@ The MPC, the estimator and the model-vs-plant tests all use this module.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import casadi as ca
 import numpy as np

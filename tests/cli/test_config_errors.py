@@ -2,7 +2,6 @@
 vehicle, certificates) and in their combinations with options: one line naming the field, exit
 code 2, never a traceback, never a silent run."""
 
-import pytest
 
 from sim.loopback import make_test_pki
 

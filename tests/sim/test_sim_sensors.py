@@ -5,8 +5,8 @@ import pytest
 
 from common.camera import Camera
 from common.config import GimbalConfig, VehicleConfig
-from common.model import IX_THETA, IX_UI, IX_VI, ModelParams
-from common.rotations import quat_from_yaw, rot_z
+from common.model import IX_UI, IX_VI, ModelParams
+from common.rotations import quat_from_yaw
 from sim.sensors import Sensors, relative_state, relative_truth
 from sim.ugv import UGVState
 

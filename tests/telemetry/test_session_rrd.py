@@ -4,7 +4,6 @@ the entities, their component types and counts (rate limits), the frames of the 
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
