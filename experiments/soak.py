@@ -43,6 +43,8 @@ WARMUP_FRACTION = 0.1
 WARMUP_MAX_S = 120.0
 MIN_SAMPLES = 20
 MARGIN_S = 60.0  # the scenario lasts this much longer than the soak
+GAP_BIN_MS = 0.5  # resolution of the setpoint-gap histogram (ms)
+GAP_MAX_MS = 5000.0  # its last bin holds every longer gap
 soak_minutes = bounded(float, 0.0, 1440.0, lo_open=True, name="number in (0, 1440]")
 sample_period = bounded(float, 0.1, 600.0, name="number in [0.1, 600]")
 gap_limit = bounded(float, 1.0, 10_000.0, name="number in [1, 10000]")
@@ -126,15 +128,53 @@ def _t95(dof: int) -> float:
     return float(t.ppf(0.975, dof))
 
 
+class GapAccumulator:
+    """Setpoint gaps as they arrive, in bounded memory (a soak's own record must not be what grows):
+    a histogram of ``GAP_BIN_MS`` bins up to ``GAP_MAX_MS`` (beyond: the last bin), the exact max,
+    runs of reports above the limit, and the longest gap per second of the run for the plot."""
+
+    def __init__(self, limit_ms: float):
+        self.limit_ms = float(limit_ms)
+        self.hist = np.zeros(int(GAP_MAX_MS / GAP_BIN_MS) + 1, dtype=np.int64)
+        self.reports = 0
+        self.max_ms: float | None = None
+        self.events = 0
+        self._over = False
+        self.per_second: dict[int, float] = {}  # whole second of t_s -> longest gap (ms) in it
+
+    def add(self, gap_s: float, t_s: float = 0.0) -> None:
+        g = 1e3 * float(gap_s)
+        if not math.isfinite(g):
+            return
+        self.reports += 1
+        self.hist[min(int(max(g, 0.0) / GAP_BIN_MS), self.hist.size - 1)] += 1
+        self.max_ms = g if self.max_ms is None else max(self.max_ms, g)
+        over = g > self.limit_ms
+        self.events += int(over and not self._over)
+        self._over = over
+        k = int(math.floor(t_s))
+        self.per_second[k] = max(self.per_second.get(k, 0.0), g)
+
+    def percentile_ms(self, q: float) -> float | None:
+        """The q-th percentile (0-100), as the upper edge of its bin (ms; at most ``GAP_BIN_MS`` high)."""
+        if not self.reports:
+            return None
+        i = int(np.searchsorted(np.cumsum(self.hist), q / 100.0 * self.reports))
+        return min((i + 1) * GAP_BIN_MS, self.max_ms)
+
+    def summary(self) -> dict:
+        """max, p99.9 / p99 (ms) of the reported gaps and the number of runs of reports above the limit."""
+        return {"reports": self.reports, "max_ms": self.max_ms, "p999_ms": self.percentile_ms(99.9),
+                "p99_ms": self.percentile_ms(99.0), "events_over_limit": self.events, "limit_ms": self.limit_ms,
+                "bin_ms": GAP_BIN_MS}
+
+
 def gap_stats(gaps_s, limit_ms: float) -> dict:
-    """max, p99.9 (ms) of the reported gaps and the number of events above ``limit_ms``."""
-    g = 1e3 * np.asarray(gaps_s, dtype=float)
-    if not g.size:
-        return {"reports": 0, "max_ms": None, "p999_ms": None, "events_over_limit": 0, "limit_ms": limit_ms}
-    over = g > limit_ms
-    events = int(np.sum(over[1:] & ~over[:-1]) + int(over[0]))
-    return {"reports": int(g.size), "max_ms": float(g.max()), "p999_ms": float(np.percentile(g, 99.9)),
-            "p99_ms": float(np.percentile(g, 99)), "events_over_limit": events, "limit_ms": limit_ms}
+    """``GapAccumulator.summary`` of a sequence of gaps (s)."""
+    acc = GapAccumulator(limit_ms)
+    for g in gaps_s:
+        acc.add(g)
+    return acc.summary()
 
 
 def repeated_scenario(path, minutes: float, out: Path) -> Path:
@@ -167,9 +207,8 @@ def repeated_scenario(path, minutes: float, out: Path) -> Path:
 class _Collector:
     """Listener of the observer: the truth's gap reports, the agent's phase (kept small)."""
 
-    def __init__(self):
-        self.gaps: list[float] = []
-        self.gap_t: list[float] = []
+    def __init__(self, gap_limit_ms: float):
+        self.gaps = GapAccumulator(gap_limit_ms)
         self.phase = ""
         self.estimates = 0
         self.visible = 0
@@ -184,8 +223,7 @@ class _Collector:
                 self.truth += 1
                 self.visible += int(msg.visible)
                 if self.phase == "follow":
-                    self.gaps.append(float(msg.offboard_setpoint_gap_max_s))
-                    self.gap_t.append(float(msg.stamp_s))
+                    self.gaps.add(msg.offboard_setpoint_gap_max_s, msg.stamp_s)
             elif kind == "estimates":
                 self.estimates += 1
                 self.phase = msg.phase
@@ -204,7 +242,7 @@ def run_soak(args) -> int:
     scenario = args.scenario or repeated_scenario(DEFAULT_SCENARIO, args.minutes, out)
     duration_s = 60.0 * args.minutes
     period = min(args.sample_s, max(0.1, duration_s / MIN_SAMPLES))
-    col = _Collector()
+    col = _Collector(args.gap_ms)
     flight = LoopbackFlight(scenario, args.uav_config, args.ugv_config, log_dir=out / "logs", keep=False,
                             listeners=[col])
     samples: dict[str, list[tuple[float, float]]] = {}
@@ -255,7 +293,7 @@ def run_soak(args) -> int:
         result["setpoint_gaps"] = {
             "agent": {"statuses": int(ag.size), "max_ms": float(ag.max()) if ag.size else None,
                       "events_over_limit": int((ag > args.gap_ms).sum()), "limit_ms": args.gap_ms},
-            "vehicle": gap_stats(col.gaps, args.gap_ms)}
+            "vehicle": col.gaps.summary()}
         result["visibility_rate"] = col.visible / col.truth if col.truth else None
         last = col.last_status
     if last is not None:
@@ -268,7 +306,7 @@ def run_soak(args) -> int:
                          "no_gap_over_limit": not gap_bad}
     (out / "soak.json").write_text(json.dumps(result, indent=2, default=str) + "\n")
     try:
-        plot(samples, result, col.gap_t, col.gaps, out / "soak.png")
+        plot(samples, result, col.gaps.per_second, out / "soak.png")
     except Exception as err:  # noqa: BLE001 - the figures are in the JSON either way
         print(f"copa soak: no plot ({err})", file=sys.stderr)
     _print(result)
@@ -277,7 +315,7 @@ def run_soak(args) -> int:
     return 0 if result.get("status") == "ok" and not growth_bad and not gap_bad else 1
 
 
-def plot(samples: dict, result: dict, gap_t: list, gaps: list, path: Path) -> None:
+def plot(samples: dict, result: dict, gaps_per_second: dict, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -299,12 +337,12 @@ def plot(samples: dict, result: dict, gap_t: list, gaps: list, path: Path) -> No
     ax1.set_ylabel("RSS - fitted start (MB)")
     ax1.legend(fontsize=8, ncol=2)
     ax1.set_title(f"copa soak {result['minutes']:g} min: resident memory per process")
-    if gaps:
-        t0 = gap_t[0]
-        ax2.plot((np.array(gap_t) - t0) / 60.0, 1e3 * np.array(gaps), ".", ms=2)
+    if gaps_per_second:
+        t = np.array(sorted(gaps_per_second), dtype=float)
+        ax2.plot((t - t[0]) / 60.0, [gaps_per_second[int(k)] for k in t], ".", ms=2)
     ax2.axhline(result["setpoint_gaps"]["vehicle"]["limit_ms"], color="r", lw=0.8)
     ax2.set_xlabel("following (min)")
-    ax2.set_ylabel("longest setpoint gap per 20 ms report (ms)")
+    ax2.set_ylabel("longest setpoint gap per second (ms)")
     ax2.set_title("setpoints as the vehicle received them")
     ax2.set_yscale("log")
     fig.savefig(path, dpi=110)

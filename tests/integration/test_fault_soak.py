@@ -34,6 +34,25 @@ def test_gap_events_count_runs_of_reports_above_the_limit():
     assert gap_stats([], 100.0)["events_over_limit"] == 0
 
 
+def test_gap_percentiles_come_from_a_bounded_histogram():
+    from experiments.soak import GAP_BIN_MS, GapAccumulator
+
+    rng = np.random.default_rng(0)
+    gaps_s = rng.gamma(4.0, 0.005, 200_000)  # ~20 ms median, a long tail
+    acc = GapAccumulator(100.0)
+    size = acc.hist.nbytes
+    for k, g in enumerate(gaps_s):
+        acc.add(g, 0.01 * k)
+    s = acc.summary()
+    assert acc.hist.nbytes == size and len(acc.per_second) == 2000  # bounded by the run's seconds
+    for q, key in ((99.9, "p999_ms"), (99.0, "p99_ms")):
+        exact = 1e3 * np.percentile(gaps_s, q)
+        assert exact - 1e-9 <= s[key] <= exact + GAP_BIN_MS + 1e-9
+    assert s["max_ms"] == pytest.approx(1e3 * gaps_s.max()) and s["reports"] == gaps_s.size
+    acc.add(float("nan"))
+    assert acc.reports == gaps_s.size  # a non-finite report is not a gap
+
+
 def test_the_repeated_scenario_lasts_the_soak(tmp_path):
     import yaml
 
