@@ -4,8 +4,9 @@
 clock). When the step before it ran past its deadline the frame is an overrun: it is counted, the
 lateness recorded, and, if the loop fell a whole period or more behind, the schedule restarts
 from now (missed frames are skipped, never bunched). Overruns are logged at most once per
-``log_interval_s``. ``run(step, ...)`` wraps the usual ``while`` loop with a stop event and an
-optional duration.
+``log_interval_s``. ``run(step, ...)`` wraps the usual ``while`` loop with a stop event, an
+optional duration and an optional ``after_step`` (e.g. ``common.realtime.GcPacer.after_cycle``:
+the work a cycle's output must not wait for, done in the slack before the next one).
 """
 
 from __future__ import annotations
@@ -120,9 +121,10 @@ class RateLoop:
         step: Callable[[], bool | None],
         stop: threading.Event | None = None,
         duration_s: float | None = None,
+        after_step: Callable[[], object] | None = None,
     ) -> RateStats:
         """Call ``step()`` once per period until ``stop`` is set, ``duration_s`` (s) has passed or
-        ``step`` returns False."""
+        ``step`` returns False; ``after_step()`` after each step that did not end the loop."""
         self.start()
         end = None if duration_s is None else self._start + duration_s
         while not (stop is not None and stop.is_set()):
@@ -130,5 +132,7 @@ class RateLoop:
                 break
             if end is not None and self._clock() >= end:
                 break
+            if after_step is not None:
+                after_step()
             self.wait()
         return self.stats()

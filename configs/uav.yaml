@@ -34,6 +34,11 @@ failsafe:
   target_lost_s: 1.0
   target_lost_failsafe_s: 8.0
 publish: {estimate_hz: 50.0, plan_hz: 10.0, forecast_hz: 10.0, status_period_s: 1.0}
+gc:                                  # garbage collection between control cycles (common/realtime.py): a
+  paced: true                        # collection in another thread stalled the setpoint stream 35-220 ms
+  freeze_after_start: true
+  full_every_s: 30.0                 # a full collection of the flight's heap takes 30-70 ms: while setpoints
+  full_busy_every_s: 600.0           # stream, only this often
 transport:
   fleet: default
   mode: peer
@@ -43,3 +48,10 @@ transport:
     enabled: true
     pki_dir: ~/.copa/pki             # copa deploy certs --out ~/.copa/pki --robots ugv:ugv1 uav:uav1 sim:sim1 observer:obs1
     identity: null                   # uav/<robot_id>
+telemetry:                           # Rerun: off unless --rrd / --rerun-connect (or connect / rrd here)
+  rates:                             # the Python SDK's cost is per call: at 50 Hz series and 15 Hz images the
+    series_hz: 20.0                  # logging thread took ~20 % of the agent's GIL time and doubled its control
+    image_hz: 10.0                   # cycle on 2 cores (copa demo, circle_demo, 2026-12-15)
+    scene_hz: 10.0
+    path_hz: 5.0
+    health_hz: 5.0

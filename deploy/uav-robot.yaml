@@ -50,3 +50,15 @@ transport:
     enabled: true
     pki_dir: /etc/copa/pki           # ca.pem, acl.json, uav-<robot_id>.pem/.key from `copa deploy certs`
     identity: null                   # uav/<robot_id>
+telemetry:                           # Rerun: off unless --rrd / --rerun-connect (or connect / rrd here)
+  rates:                             # the Python SDK's cost is per call: at 50 Hz series and 15 Hz images the
+    series_hz: 20.0                  # logging thread took ~20 % of the agent's GIL time and doubled its control
+    image_hz: 10.0                   # cycle on 2 cores (copa demo, circle_demo, 2026-12-15)
+    scene_hz: 10.0
+    path_hz: 5.0
+    health_hz: 5.0
+gc:                                  # garbage collection between control cycles (common/realtime.py)
+  paced: true
+  freeze_after_start: true
+  full_every_s: 30.0
+  full_busy_every_s: 600.0

@@ -13,6 +13,12 @@ For the fault matrix and the soak: ``restart(name)`` starts a stopped or killed 
 its arguments; ``pid(name)`` / ``pids()`` name the processes (for /proc); the observer also keeps
 the UGV agent's statuses and the UAV agent's forecasts; ``keep=False`` stores nothing (a long
 run), ``listeners`` get every message as ``listener(kind, msg)`` on the transport's thread.
+
+Priorities: on the robots the agents have computers of their own and run above everything else
+there (``deploy/systemd``: the UAV agent at Nice=-10, the UGV agent at -5); here all three share
+this machine, so the stand-ins run below the UAV agent by as much (``STAND_IN_NICE``: the simulated
+vehicle +10, the UGV agent +5), and a busy simulator delays the agent no more than it would on
+the robot. (Raising the niceness needs no privilege; lowering the agent's would.)
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from common.transport import TransportConfig
 from sim.loopback import copa_command, endpoint, free_tcp_port
 
 STOP_TIMEOUT_S = 5.0
+STAND_IN_NICE = {"vehicle": 10, "ugv": 5}  # niceness above the UAV agent's (module docstring)
 IDENTITIES = (Identity("ugv", "ugv1"), Identity("uav", "uav1"), Identity("sim", "sim1"), Identity("observer", "obs1"))
 
 
@@ -80,7 +87,8 @@ class Observations:
 class LoopbackFlight:
     """See the module docstring. scenario: the simulator's scenario; uav_config / ugv_config: the
     agents' YAML; rrd_dir: each process writes its Rerun file there (None: no telemetry);
-    rerun_connect: stream live to this viewer instead; extra_*_args: more options per process."""
+    rerun_connect: stream live to this viewer instead; extra_*_args: more options per process;
+    nice: niceness increment per process name (default ``STAND_IN_NICE``; {} runs all at the caller's)."""
 
     def __init__(self, scenario: str = "scenarios/random.yaml", uav_config: str = "uav.yaml",
                  ugv_config: str = "ugv.yaml", log_dir: str | Path | None = None, fleet: str | None = None,
@@ -88,7 +96,7 @@ class LoopbackFlight:
                  extra_vehicle_args: list[str] | None = None, extra_uav_args: list[str] | None = None,
                  extra_ugv_args: list[str] | None = None, env: dict | None = None,
                  extra_identities: tuple[Identity, ...] = (), uav_env: dict | None = None, keep: bool = True,
-                 listeners: list | None = None):
+                 listeners: list | None = None, nice: dict[str, int] | None = None):
         self.scenario, self.uav_config, self.ugv_config = str(scenario), str(uav_config), str(ugv_config)
         self.fleet = fleet or f"d{uuid.uuid4().hex[:10]}"
         self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix="copa-flight-"))
@@ -106,6 +114,7 @@ class LoopbackFlight:
         self.env = dict(os.environ, PYTHONUNBUFFERED="1", **(env or {}))
         self.uav_env = dict(uav_env or {})
         self.identities = tuple(IDENTITIES) + tuple(extra_identities)
+        self.nice = dict(STAND_IN_NICE if nice is None else nice)
         self.args: dict[str, list[str]] = {}
         self.procs: dict[str, subprocess.Popen] = {}
         self.returncodes: dict[str, int | None] = {}
@@ -127,7 +136,9 @@ class LoopbackFlight:
         out = open(self.log_dir / f"{name}.log", "ab")  # noqa: SIM115 - closed in stop()
         self._logs.append(out)
         env = dict(self.env, **self.uav_env) if name == "uav" else self.env
-        proc = subprocess.Popen(copa_command() + args, cwd=REPO_ROOT, stdout=out, stderr=subprocess.STDOUT,
+        nice = self.nice.get(name, 0)
+        prefix = ["nice", "-n", str(nice)] if nice and shutil.which("nice") else []
+        proc = subprocess.Popen(prefix + copa_command() + args, cwd=REPO_ROOT, stdout=out, stderr=subprocess.STDOUT,
                                 env=env, start_new_session=True)
         self.procs[name] = proc
         self.args[name] = list(args)

@@ -15,6 +15,7 @@ from pydantic import Field, PrivateAttr, field_validator, model_validator
 from common.config import (
     ConfigError, StrictModel, VehicleConfig, load_config, load_vehicle, resolve_config_path,
 )
+from common.realtime import GcConfig
 from common.reference import ReferenceSpec
 from common.telemetry import TelemetryConfig
 from common.topics import check_id
@@ -148,6 +149,7 @@ class UAVAgentConfig(StrictModel):
     publish: PublishConfig = PublishConfig()
     transport: TransportConfig = TransportConfig()
     telemetry: TelemetryConfig = TelemetryConfig()
+    gc: GcConfig = GcConfig()
 
     _source_dir: Path | None = PrivateAttr(None)
 

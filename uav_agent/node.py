@@ -13,6 +13,9 @@ Threads (the control loop never waits on perception or on a MAVLink exchange):
 - the flight sequence (``uav_agent.flight.FlightSequencer``): heartbeat, preflight checks, arm,
   takeoff, OFFBOARD, land; every blocking MAVLink exchange happens there;
 - Zenoh's and the MAVLink link's receive threads (UGV motion, ``copa uav land``);
+- garbage collection (``common.realtime.GcPacer``): automatic collection off after start-up, the
+  collector run by the control loop right after each cycle's outputs have left (full collections
+  rarely while setpoints stream);
 - a watchdog: a control cycle that has not come for ``failsafe.loop_stall_s`` is reported at once
   (logged, status published with the reason ``loop_stall``), while the loop itself is blocked.
 
@@ -47,6 +50,7 @@ from common.messages import MPCPlan, UAVStateEstimate, UGVMotionForecast, bulk_d
 from common.model import IX_P, IX_THETA
 from common.node import ExitStatus, NodeError, StatusReporter, TransportError
 from common.rate import RateLoop
+from common.realtime import GcPacer, paced_gc
 from common.reference import Reference
 from common.telemetry import Telemetry
 from common.topics import topic
@@ -154,6 +158,7 @@ class UAVAgent:
                                          float(reference.reference.sample(np.zeros(1))[0][0, 2]), self.stop,
                                          clock=clock, on_phase=self._on_phase)
         self.loop: RateLoop | None = None
+        self.gc: GcPacer | None = None
         self._rates = _Rates()
         self._last_att_stamp = -math.inf
         self._last_gim_stamp = -math.inf
@@ -505,6 +510,8 @@ class UAVAgent:
             c.update({f"estimator_{k}": int(v) for k, v in est.counters.__dict__.items() if isinstance(v, int)})
         sp = self.link.setpoint_stats()
         c["setpoint_max_gap_ms"] = int(round(1e3 * sp.get("max_gap_s", 0.0)))
+        if self.gc is not None:
+            c.update(self.gc.counters())
         return c
 
     def notes(self) -> dict[str, str]:
@@ -537,7 +544,8 @@ class UAVAgent:
             return not (done or ph in (Phase.LANDED, Phase.ABORTED) and not self.sequencer.streaming)
 
         try:
-            self.loop.run(cycle)
+            with paced_gc(self.cfg.gc) as self.gc:  # after the threads have built their state
+                self.loop.run(cycle, after_step=lambda: self.gc.after_cycle(busy=self.sequencer.streaming))
         finally:
             self._cycle_started = None  # the loop has ended: nothing for the watchdog to report
             ph = self.sequencer.phase

@@ -74,8 +74,12 @@ class Assessment:
         return ", ".join(self.reasons) if self.reasons else "all inputs valid"
 
 
-def _age(v: float) -> float:
-    return min(v, 1e9)
+NEVER_S = 1e9  # an input's age at or above this: it has never arrived (ages start at +inf)
+
+
+def _silent(what: str, age_s: float) -> str:
+    """'no <what> for 0.35 s', or 'no <what> yet' for an input that has never arrived."""
+    return f"no {what} yet" if not age_s < NEVER_S else f"no {what} for {age_s:.2f} s"
 
 
 def assess(x: SupervisorInputs, cfg: FailsafeConfig) -> Assessment:
@@ -85,7 +89,7 @@ def assess(x: SupervisorInputs, cfg: FailsafeConfig) -> Assessment:
     if not x.fc_link_alive:
         (failsafe if x.flying else degraded).append(("fc_link_lost", "flight-controller link lost"))
     elif x.attitude_age_s > cfg.autopilot_stale_s:
-        degraded.append(("autopilot_silent", f"no attitude for {_age(x.attitude_age_s):.2f} s"))
+        degraded.append(("autopilot_silent", _silent("attitude", x.attitude_age_s)))
     if x.attitude_delay_s > cfg.attitude_delay_s:
         degraded.append(("attitude_delayed", f"attitude {1e3 * x.attitude_delay_s:.0f} ms late"))
     if x.flying and math.isfinite(x.time_since_seen_s) and x.time_since_seen_s > cfg.target_lost_failsafe_s:
@@ -94,7 +98,7 @@ def assess(x: SupervisorInputs, cfg: FailsafeConfig) -> Assessment:
         degraded.append(("target_lost", "target never seen" if not math.isfinite(x.time_since_seen_s)
                          else f"target unseen {x.time_since_seen_s:.1f} s"))
     if x.camera_age_s > cfg.camera_stale_s:
-        degraded.append(("camera_silent", f"no camera frame for {_age(x.camera_age_s):.2f} s"))
+        degraded.append(("camera_silent", _silent("camera frame", x.camera_age_s)))
     elif x.camera_verdict in ("frozen", "repeated"):
         degraded.append(("camera_frozen", f"camera frozen ({x.camera_verdict} frames)"))
     elif x.camera_verdict == "stale":
@@ -112,7 +116,7 @@ def assess(x: SupervisorInputs, cfg: FailsafeConfig) -> Assessment:
     elif x.mpc_status == "no_state":
         degraded.append(("no_state", "no relative state"))
     if x.ugv_age_s > cfg.ugv_stale_s:
-        degraded.append(("ugv_stale", f"UGV motion stale {_age(x.ugv_age_s):.2f} s"))
+        degraded.append(("ugv_stale", _silent("UGV motion", x.ugv_age_s)))
     both = failsafe + degraded
     mode = Mode.FAILSAFE if failsafe else Mode.DEGRADED if degraded else Mode.NOMINAL
     return Assessment(mode, tuple(t for _, t in both), tuple(c for c, _ in both))

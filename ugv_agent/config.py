@@ -8,6 +8,7 @@ from typing import Annotated, Union
 from pydantic import Field, PrivateAttr, field_validator
 
 from common.config import ConfigError, StrictModel, UGVConfig, load_config, load_vehicle
+from common.realtime import GcConfig
 from common.telemetry import TelemetryConfig
 from common.topics import check_id
 from common.transport import TransportConfig
@@ -29,7 +30,7 @@ class UGVAgentConfig(StrictModel):
     min_encoder_rate_fraction: ... or when the encoder readings arrive slower than this fraction
     of ``odometry.sample_rate_hz`` (over the input's rate window); plausibility: the encoder
     checks against the vehicle's envelope (``ugv_agent.plausibility``); telemetry: Rerun output
-    (``common.telemetry``; off by default).
+    (``common.telemetry``; off by default); gc: garbage collection between cycles (``common.realtime``).
     """
 
     robot_id: str = "ugv1"
@@ -43,6 +44,7 @@ class UGVAgentConfig(StrictModel):
     plausibility: PlausibilityConfig = PlausibilityConfig()
     transport: TransportConfig = TransportConfig()
     telemetry: TelemetryConfig = TelemetryConfig()
+    gc: GcConfig = GcConfig()
 
     _source_dir: Path | None = PrivateAttr(None)
 

@@ -33,6 +33,7 @@ from common.config import UGVConfig
 from common.messages import AgentStatus, UGVMotionEstimate
 from common.node import ExitStatus, InputSet, StatusReporter
 from common.rate import RateLoop
+from common.realtime import GcPacer, paced_gc
 from common.telemetry import Telemetry
 from common.topics import topic
 from common.transport import Transport, open_transport
@@ -76,6 +77,7 @@ class UGVAgent:
         )
         self._clock = wall_clock
         self.loop: RateLoop | None = None
+        self.gc: GcPacer | None = None
         self.estimate: MotionEstimate | None = None
         self.invalid_published = 0
         self.gate_resets = 0
@@ -138,6 +140,8 @@ class UGVAgent:
         )
         if self.loop is not None:
             c.update(overruns=self.loop.overruns, skipped=self.loop.skipped)
+        if self.gc is not None:
+            c.update(self.gc.counters())
         return c
 
     def notes(self) -> dict[str, str]:
@@ -151,7 +155,8 @@ class UGVAgent:
 
     def run(self, stop: threading.Event | None = None, duration_s: float | None = None) -> None:
         self.loop = RateLoop(self.cfg.publish_rate_hz, name=f"ugv/{self.cfg.robot_id}")
-        self.loop.run(self.step, stop=stop, duration_s=duration_s)
+        with paced_gc(self.cfg.gc) as self.gc:
+            self.loop.run(self.step, stop=stop, duration_s=duration_s, after_step=self.gc.after_cycle)
 
 
 def main(cfg: UGVAgentConfig, duration_s: float | None = None, stop: threading.Event | None = None) -> ExitStatus:

@@ -15,6 +15,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from common.config import StrictModel, parse_config
+from common.realtime import GcConfig
 
 
 class EndpointConfig(StrictModel):
@@ -142,6 +143,7 @@ class VehicleSimConfig(StrictModel):
     frame_rate_hz: float = Field(30.0, gt=0.0, le=240.0, description="rate of the frame-sink hook (camera)")
     ground_z_m: float = Field(0.0, description="ground height in W")
     landed_speed_m_s: float = Field(0.3, gt=0.0, le=5.0, description="on the ground and slower: landed")
+    gc: GcConfig = GcConfig()
 
     @model_validator(mode="after")
     def _finite(self) -> "VehicleSimConfig":

@@ -8,6 +8,10 @@ it", as PX4 does for a GCS. A frame that fails signing never makes its sender a 
 Signing (optional key file): outgoing frames signed, incoming vetted by the same
 ``uav_agent.mavlink.signing.SigningGuard`` as the agent's link (PX4's unsigned allow-list).
 Each datagram is parsed on its own; a truncated frame left over is dropped and counted.
+
+Every accepted message carries its arrival time (``rx_wall_s``, wall clock, s): the kernel's
+receive timestamp (``SO_TIMESTAMPNS``) where the platform has it, so a vehicle loop that polls late
+still measures the stream as it arrived (the setpoint-gap record), else the time of the poll.
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ from __future__ import annotations
 import errno
 import logging
 import socket
+import struct
+import sys
 import time
 from collections import Counter
 from typing import Callable
@@ -29,6 +35,15 @@ log = logging.getLogger(__name__)
 MAX_DATAGRAMS_PER_POLL = 512
 UDP_MAX = 65535
 LOG_INTERVAL_S = 5.0
+# Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS; 35 on x86 and ARM), which Python's socket module does not
+# name; elsewhere the poll time is used
+_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else None)
+_TIMESPEC = struct.Struct("@ll")  # struct timespec: tv_sec, tv_nsec
+
+
+def rx_wall_s(msg) -> float | None:
+    """The arrival time (wall clock, s) the endpoint gave ``msg``; None for a message from elsewhere."""
+    return getattr(msg, "_rx_wall_s", None)
 
 
 class EndpointError(LinkError):
@@ -56,6 +71,13 @@ class MavlinkEndpoint:
             sock.close()
             raise EndpointError(f"cannot listen on udp {cfg.listen_host}:{cfg.listen_port}: {err.strerror}") from None
         sock.setblocking(False)
+        self._kernel_stamps = False
+        if _SO_TIMESTAMPNS is not None:
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self._kernel_stamps = True
+            except OSError:
+                pass
         self.sock = sock
         self.listen_addr = sock.getsockname()
         self.peers: dict[tuple[str, int], float] = {}
@@ -94,12 +116,24 @@ class MavlinkEndpoint:
         self.mav.send(msg)
 
     # ---------------------------------------------------------------- receiving
+    def _receive(self) -> tuple[bytes, tuple[str, int], float]:
+        """One datagram, its sender and its arrival time (module docstring); raises as recvfrom."""
+        if not self._kernel_stamps:
+            data, addr = self.sock.recvfrom(UDP_MAX)
+            return data, addr, time.time()
+        data, ancdata, _, addr = self.sock.recvmsg(UDP_MAX, socket.CMSG_SPACE(_TIMESPEC.size))
+        for level, kind, payload in ancdata:
+            if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(payload) >= _TIMESPEC.size:
+                sec, nsec = _TIMESPEC.unpack_from(payload)
+                return data, addr, sec + 1e-9 * nsec
+        return data, addr, time.time()
+
     def poll(self) -> list[tuple[object, tuple[str, int]]]:
         """Every accepted message that arrived since the last call, with its sender's address."""
         out = []
         for _ in range(MAX_DATAGRAMS_PER_POLL):
             try:
-                data, addr = self.sock.recvfrom(UDP_MAX)
+                data, addr, t_rx = self._receive()
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as err:
@@ -129,6 +163,7 @@ class MavlinkEndpoint:
                     continue
                 accepted = True
                 self._counts["messages"] += 1
+                m._rx_wall_s = t_rx
                 out.append((m, addr))
             if accepted:
                 self._note_peer(addr)

@@ -28,6 +28,7 @@ from typing import Callable
 
 from common.config import VehicleConfig
 from common.rate import RateLoop
+from common.realtime import GcPacer, paced_gc
 from common.transport import Transport
 from sim.config import SimConfig
 from sim.scenario import Scenario, initial_state
@@ -79,6 +80,7 @@ class SimVehicleNode:
         self._next_housekeeping = 0.0
         self._last_sink_log = -math.inf
         self.loop: RateLoop | None = None
+        self.gc: GcPacer | None = None
 
     # ---------------------------------------------------------------- loop
     def start(self) -> None:
@@ -158,7 +160,8 @@ class SimVehicleNode:
         """Real time until the scenario ends, ``duration_s`` (wall s) passes or ``stop`` is set."""
         self.start()
         self.loop = RateLoop(1.0 / self.dt, name="sim/vehicle")
-        stats = self.loop.run(self.tick, stop=stop, duration_s=duration_s)
+        with paced_gc(self.cfg.gc) as self.gc:
+            stats = self.loop.run(self.tick, stop=stop, duration_s=duration_s, after_step=self.gc.after_cycle)
         return stats.as_dict()
 
     def counters(self) -> dict[str, int | float]:
@@ -168,6 +171,8 @@ class SimVehicleNode:
         out.update({f"vehicle_{k}": n for k, n in self.vehicle.counters().items()})
         if self.loop is not None:
             out["overruns"] = self.loop.overruns
+        if self.gc is not None:
+            out.update(self.gc.counters())
         return out
 
     def close(self) -> None:

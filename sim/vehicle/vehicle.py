@@ -36,6 +36,7 @@ from sim.scenario import InitialState
 from sim.vehicle.autopilot import Navigator, PositionController, Target, yaw_of
 from sim.vehicle.commander import Commander
 from sim.vehicle.config import Px4ParamsConfig, VehicleSimConfig
+from sim.vehicle.endpoint import rx_wall_s
 from uav_agent.mavlink import frames, px4
 from uav_agent.mavlink._pymavlink import mavlink
 from uav_agent.mavlink.gimbal import actuator_to_angle
@@ -345,11 +346,12 @@ class SimVehicle:
                 self.counts["setpoints_out_of_envelope"] += 1
         self.counts["setpoints"] += 1
         self.commander.setpoint_received(self.t_s)
-        self._track_setpoint_gap()
+        self._track_setpoint_gap(rx_wall_s(m))
 
-    def _track_setpoint_gap(self) -> None:
-        """The longest wall-clock gap between two setpoints received in OFFBOARD (``pop_setpoint_gap``)."""
-        now = self._wall()
+    def _track_setpoint_gap(self, arrived_s: float | None) -> None:
+        """The longest wall-clock gap between two setpoints received in OFFBOARD (``pop_setpoint_gap``),
+        from their arrival times (the endpoint's; the handling time for a message without one)."""
+        now = arrived_s if arrived_s is not None else self._wall()
         if self.mode.is_offboard and self._last_sp_wall is not None:
             self._gap_max_s = max(self._gap_max_s, now - self._last_sp_wall)
         self._last_sp_wall = now

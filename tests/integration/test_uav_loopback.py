@@ -34,10 +34,10 @@ import yaml
 
 from common import telemetry as T
 from common.config import with_overrides
-from experiments.loopback import LoopbackFlight, score
+from experiments.loopback import STAND_IN_NICE, LoopbackFlight, score
 from sim.scenario import load_scenario
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(300)]
+pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.realtime, pytest.mark.timeout(300)]
 
 SCENARIO = "scenarios/circle_demo.yaml"
 FOLLOW_S = 30.0
@@ -150,6 +150,7 @@ def flown(tmp_path_factory):
     try:
         flight.start()
         followed = flight.wait_phase("follow", START_TIMEOUT_S)
+        machine["nice"] = {n: os.getpriority(os.PRIO_PROCESS, pid) for n, pid in flight.pids().items()}
         if followed:
             cpu0 = {n: _cpu_s(p.pid) for n, p in flight.procs.items()}
             wait0 = {n: _runqueue_wait_s(p.pid) for n, p in flight.procs.items()}
@@ -171,7 +172,7 @@ def flown(tmp_path_factory):
     truth, estimates, statuses = flight.obs.snapshot()
     summary = score(truth, estimates)
     yield {"flight": flight, "followed": followed, "codes": codes, "alive_at_end": alive_at_end, "summary": summary,
-           "statuses": statuses, "rrd_dir": rrd_dir, "env": env, "out": out, "wall_s": time.monotonic() - t0,
+           "statuses": statuses, "machine": machine, "rrd_dir": rrd_dir, "env": env, "out": out, "wall_s": time.monotonic() - t0,
            "diagnosis": _diagnosis(flight, summary, statuses, machine)}
 
 
@@ -193,6 +194,13 @@ def test_the_setpoint_stream_never_gaps_more_than_100_ms(flown):
     s = flown["summary"]
     assert flown["followed"], flown["diagnosis"]
     assert s["setpoint_max_gap_ms"] <= MAX_SETPOINT_GAP_MS, flown["diagnosis"]
+
+
+def test_the_stand_ins_run_below_the_agent(flown):
+    """As on the robots, where the agent runs above everything else (experiments.loopback)."""
+    assert flown["followed"], flown["diagnosis"]
+    seen = flown["machine"]["nice"]  # each process's niceness while it flew
+    assert {n: v - seen["uav"] for n, v in seen.items()} == {"uav": 0, **STAND_IN_NICE}, seen
 
 
 def test_all_three_exit_0_on_sigterm(flown):

@@ -55,6 +55,17 @@ def test_each_failing_input_is_a_degraded_reason_with_its_code(kw, code):
     assert assess(inputs(), CFG) == assess(inputs(), CFG) and assess(inputs(), CFG).mode is Mode.NOMINAL
 
 
+@pytest.mark.parametrize("kw, text", [
+    ({"camera_age_s": 0.2}, "no camera frame for 0.20 s"),
+    ({"camera_age_s": math.inf}, "no camera frame yet"),
+    ({"ugv_age_s": 0.25}, "no UGV motion for 0.25 s"),
+    ({"ugv_age_s": math.inf}, "no UGV motion yet"),
+    ({"attitude_age_s": math.inf}, "no attitude yet"),
+])
+def test_a_silent_input_says_for_how_long_or_that_it_never_came(kw, text):
+    assert assess(inputs(**kw), CFG).reasons == (text,)
+
+
 @pytest.mark.parametrize("kw, code", [
     ({"fc_link_alive": False}, "fc_link_lost"),
     ({"mpc_failure_s": 1.5}, "mpc_failing"),
