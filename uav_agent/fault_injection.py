@@ -281,30 +281,17 @@ def injection_refused(env: dict | None, link_connection: str) -> str | None:
     return None
 
 
-class _NonFiniteSolution:
-    """OSQP's solution object with every primal value NaN (what a numerically broken QP returns)."""
+def _nan_while(broken: Callable[[], bool]):
+    """A QP result filter (``OSQPQP.set_result_filter``): while ``broken()`` every primal value is
+    NaN, what a numerically broken QP returns; otherwise the result as it was."""
+    import dataclasses
 
-    def __init__(self, real):
-        import numpy as np
+    import numpy as np
 
-        self.x = np.full_like(np.asarray(real.x, dtype=float), np.nan)
-        self.y = real.y
+    def apply(r):
+        return dataclasses.replace(r, x=np.full_like(np.asarray(r.x, dtype=float), np.nan)) if broken() else r
 
-
-class _FaultySolver:
-    """The MPC's OSQP handle: everything passes through, but while ``broken()`` the solution is NaN."""
-
-    def __init__(self, solver, broken: Callable[[], bool]):
-        self._real = solver
-        self._broken = broken
-
-    @property
-    def solution(self):
-        sol = self._real.solution
-        return _NonFiniteSolution(sol) if self._broken() else sol
-
-    def __getattr__(self, name):
-        return getattr(self._real, name)
+    return apply
 
 
 class UAVFaultInjector:
@@ -324,9 +311,9 @@ class UAVFaultInjector:
     def install(self, controller) -> None:
         if "mpc-nan" in self.schedule.names():
             qp = getattr(getattr(controller, "solver", None), "qp", None)  # MPCSolver's OSQPQP
-            if qp is None or not hasattr(qp, "_solver"):
+            if qp is None or not hasattr(qp, "set_result_filter"):
                 raise ValueError("fault mpc-nan needs an MPC controller")
-            qp._solver = _FaultySolver(qp._solver, lambda: self.schedule.active("mpc-nan"))
+            qp.set_result_filter(_nan_while(lambda: self.schedule.active("mpc-nan")))
             self.installed.append("mpc-nan")
 
     def before_step(self, now_s: float, clock: Callable[[], float] = time.time) -> None:

@@ -8,6 +8,7 @@ Uses OSQP's low-level solver handle (``OSQP._solver``) for the per-step calls: t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import osqp
@@ -62,6 +63,7 @@ class OSQPQP:
         )
         self._solver = self._osqp._solver
         self._settings = self._osqp.settings
+        self._result_filter: Callable[[QPResult], QPResult] | None = None
         self._time_limit = None
         # OSQP counts its setup time into the first solve's time limit: solve once now (one
         # iteration) so the MPC's first step is measured from its own data update
@@ -103,10 +105,16 @@ class OSQPQP:
     def time_limit_s(self) -> float:
         return float(self._settings.time_limit)
 
+    def set_result_filter(self, fn: Callable[[QPResult], QPResult] | None) -> None:
+        """Development only (``uav_agent.fault_injection``): ``fn`` sees, and may replace, every
+        solve's result before the MPC does; None removes it."""
+        self._result_filter = fn
+
     def solve(self, x_ws: np.ndarray, y_ws: np.ndarray) -> QPResult:
         """Warm-start with (x_ws, y_ws) (scaled) and solve."""
         self._solver.warm_start(x_ws, y_ws)
         self._solver.solve()
         info = self._solver.info
         sol = self._solver.solution
-        return QPResult(SolverStatus(info.status_val), info.status, int(info.iter), float(info.prim_res), sol.x, sol.y)
+        r = QPResult(SolverStatus(info.status_val), info.status, int(info.iter), float(info.prim_res), sol.x, sol.y)
+        return r if self._result_filter is None else self._result_filter(r)
