@@ -192,6 +192,7 @@ def test_link_lost_after_the_timeout_and_close_is_prompt(mh):
     assert time.monotonic() - t0 < 0.5
 
 
+@pytest.mark.realtime  # counts messages in wall-clock windows
 def test_ugv_is_published_and_the_frame_hook_runs(mh):
     bus = InMemoryBus()
     pub_side, sub_side = InMemoryTransport(bus, fleet="t"), InMemoryTransport(bus, fleet="t")
@@ -210,6 +211,7 @@ def test_ugv_is_published_and_the_frame_hook_runs(mh):
         assert node.sink_errors == len(worlds)
 
 
+@pytest.mark.realtime  # tick jitter of a vehicle loop that must keep real time
 def test_ugv_waits_for_offboard_when_asked(mh):
     bus = InMemoryBus()
     sub = InMemoryTransport(bus, fleet="t").subscribe(topic("ugv_encoders"), "ugv1", queue_size=256)
