@@ -204,7 +204,8 @@ def test_ugv_is_published_and_the_frame_hook_runs(mh):
         node.frame_sinks.append(lambda w: 1 / 0)  # a broken sink is counted, not fatal
         time.sleep(1.0)
         ticks, truths = sub.drain(), truth.drain()
-        assert 35 <= len(ticks) <= 65 and len(truths) == pytest.approx(len(ticks), abs=2)
+        # 50 Hz over ~1 s of wall time, plus what the vehicle published while starting
+        assert 35 <= len(ticks) <= 80 and len(truths) == pytest.approx(len(ticks), abs=2)
         assert 20 <= len(worlds) <= 40
         w = worlds[-1]
         assert w.ugv is not None and w.p_B_in_W.shape == (3,) and w.mode == "POSCTL"
