@@ -12,8 +12,8 @@ simulator's truth (``SimUAVTruth`` at 50 Hz, collected by this process's observe
 - the target (N's origin) inside the image in >= 99 % of the truth samples while following;
 - RMSE of the true relative position against the agent's reference <= 0.5 m;
 - the longest gap between two OFFBOARD setpoints, measured by the vehicle on arrival, under PX4's
-  2 Hz offboard requirement (plus a pause of the whole machine that a process that only sleeps
-  saw, over 30 ms, see ``PROBE``); the 100 ms target is printed, and measured by ``copa soak``;
+  2 Hz offboard requirement; the 100 ms target is printed beside the longest pause of the whole
+  machine (``PROBE``), and measured by ``copa soak``;
 - all three processes exit 0 on SIGTERM (the agent first: it sends its land command);
 - the three .rrd files merge into one recording (``common.telemetry.merge_recordings``) that holds
   the expected entities of each process (read back with ``rerun.chunk.RrdReader``) and passes
@@ -54,9 +54,8 @@ PX4_OFFBOARD_GAP_MS = 500.0  # PX4 requires offboard setpoints at > 2 Hz
 # A process that only sleeps SLEEP_PROBE_S in a loop, beside the flight: its longest oversleep is a
 # pause of the whole machine (a virtual machine's host freezes every process for 55-70 ms every two
 # minutes on this project's 2-core box, docs/results/soak), which no process on it can stream
-# through. Oversleeps up to FREEZE_FLOOR_MS are ordinary scheduling and excuse nothing.
+# through; reported beside the gap.
 SLEEP_PROBE_S = 0.002
-FREEZE_FLOOR_MS = 30.0
 PROBE = """
 import sys, time
 end = time.monotonic() + float(sys.argv[1]); worst = 0.0; last = time.monotonic()
@@ -222,9 +221,8 @@ def test_the_setpoint_stream_keeps_px4_in_offboard(flown):
     printed here, not asserted by a timed test (on 2 shared cores it missed in 2 of 8 runs)."""
     s = flown["summary"]
     assert flown["followed"], flown["diagnosis"]
-    freeze = flown["machine"].get("freeze_ms")
-    excused = freeze if freeze is not None and freeze > FREEZE_FLOOR_MS else 0.0
-    assert s["setpoint_max_gap_ms"] < PX4_OFFBOARD_GAP_MS + excused, flown["diagnosis"]
+    freeze = flown["machine"].get("freeze_ms")  # a pause of the whole machine, for the reader
+    assert s["setpoint_max_gap_ms"] < PX4_OFFBOARD_GAP_MS, flown["diagnosis"]
     print(f"setpoint gap {s['setpoint_max_gap_ms']:.0f} ms (target {MAX_SETPOINT_GAP_MS:.0f} ms), "
           f"machine freeze {freeze} ms")
 
