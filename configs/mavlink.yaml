@@ -12,7 +12,11 @@ link:                                    # the UAV agent's link to the autopilot
   param_timeout_s: 1.0
   param_retries: 2
   message_rates_hz:                      # requested with MAV_CMD_SET_MESSAGE_INTERVAL after the first heartbeat
+    ATTITUDE_QUATERNION: 100.0           # the attitude the agent reads, at the controller's rate
     GIMBAL_DEVICE_ATTITUDE_STATUS: 50.0  # PX4 streams it at 1 Hz on the onboard link
+    ATTITUDE: 0.0                        # 0 stops a stream the agent does not read: each frame costs
+    HIGHRES_IMU: 0.0                     # a Python parse (and serial bandwidth on a robot)
+    GLOBAL_POSITION_INT: 0.0
   gimbal:
     kind: mavlink_v2                     # mavlink_v2 (GIMBAL_MANAGER_SET_PITCHYAW) | servo (MAV_CMD_DO_SET_ACTUATOR)
     gimbal_device_id: 0

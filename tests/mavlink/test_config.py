@@ -32,6 +32,11 @@ def test_mistakes_name_the_field(tmp_path):
     p.write_text("link:\n  message_rates_hz: {NOT_A_MESSAGE: 5}\n")
     with pytest.raises(ConfigError, match="NOT_A_MESSAGE"):
         load_link_config(p)
+    p.write_text("link:\n  message_rates_hz: {ATTITUDE: -1}\n")
+    with pytest.raises(ConfigError, match="ATTITUDE: rate must be in"):
+        load_link_config(p)
+    p.write_text("link:\n  message_rates_hz: {ATTITUDE: 0, HIGHRES_IMU: 25}\n")
+    assert load_link_config(p).message_rates_hz == {"ATTITUDE": 0.0, "HIGHRES_IMU": 25.0}  # 0: stop it
 
 
 def test_serial_connection_strings():

@@ -48,7 +48,11 @@ def test_heartbeat_params_version_and_telemetry_match_truth(mh, vehicle_cfg):
         assert 14.0 < link.battery().voltage_v <= 16.8
         h = mh.wait_until(lambda: (lambda h: h if h.heartbeat_rate_hz > 0 else None)(link.health()), 2.5)
         assert h.alive and 0.5 < h.heartbeat_rate_hz < 1.5
-        assert h.rates_hz["ATTITUDE"] > 50 and h.rates_hz["LOCAL_POSITION_NED"] > 15
+        assert h.rates_hz["ATTITUDE_QUATERNION"] > 80 and h.rates_hz["LOCAL_POSITION_NED"] > 15
+        # the link's default requests stop what the agent does not read (interval -1), as PX4 would
+        for name in ("ATTITUDE", "HIGHRES_IMU", "GLOBAL_POSITION_INT"):
+            assert node.vehicle.streams[name].period_s == math.inf, name
+        assert link.attitude().source == "ATTITUDE_QUATERNION"  # at 100 Hz ATTITUDE would often be newer
         c = link.counters()
         assert c["messages"] > 100 and c["bad_crc"] == c["unknown_sysid"] == c["implausible"] == 0
 

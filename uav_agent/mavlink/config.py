@@ -135,6 +135,18 @@ class SigningConfig(StrictModel):
     reserve_s: float = Field(60.0, gt=0.0, le=3600.0, description="how far ahead the stored timestamp is reserved")
 
 
+DEFAULT_MESSAGE_RATES_HZ = {
+    # what the agent reads, at the rates it uses them: the attitude at the controller's rate, the
+    # gimbal's feedback (PX4: 1 Hz on the onboard link)
+    "ATTITUDE_QUATERNION": 100.0, "GIMBAL_DEVICE_ATTITUDE_STATUS": 50.0,
+    # what it does not read, stopped: pymavlink parses every frame in Python, and the receive
+    # thread took ~9 % of the agent's GIL time with PX4's onboard streams on (ATTITUDE 100 Hz,
+    # HIGHRES_IMU and GLOBAL_POSITION_INT 50 Hz; py-spy --gil, copa demo, 2 cores); on a robot they
+    # also share the serial link's bandwidth
+    "ATTITUDE": 0.0, "HIGHRES_IMU": 0.0, "GLOBAL_POSITION_INT": 0.0,
+}
+
+
 class MavlinkLinkConfig(StrictModel):
     """The UAV agent's MAVLink 2 link to a PX4 autopilot (onboard controller side)."""
 
@@ -156,8 +168,9 @@ class MavlinkLinkConfig(StrictModel):
     param_encoding: Literal["bytewise", "c_cast"] = Field(
         "bytewise", description="integer parameters in PARAM_VALUE: PX4 bytewise, ArduPilot c_cast")
     message_rates_hz: dict[str, float] = Field(
-        default_factory=lambda: {"GIMBAL_DEVICE_ATTITUDE_STATUS": 50.0},
-        description="MAV_CMD_SET_MESSAGE_INTERVAL requests sent after the first heartbeat (name -> Hz)")
+        default_factory=lambda: dict(DEFAULT_MESSAGE_RATES_HZ),
+        description="MAV_CMD_SET_MESSAGE_INTERVAL requests sent after the first heartbeat (name -> Hz; 0 stops "
+                    "the stream: every message the autopilot sends costs a parse in this process)")
     gimbal: GimbalDriverConfig = GimbalV2Config()
     signing: SigningConfig | None = None
 
@@ -175,8 +188,8 @@ class MavlinkLinkConfig(StrictModel):
         for name, hz in v.items():
             if getattr(mavlink, f"MAVLINK_MSG_ID_{name}", None) is None:
                 raise ValueError(f"unknown MAVLink message {name!r}")
-            if not (math.isfinite(hz) and 0.0 < hz <= 1000.0):
-                raise ValueError(f"{name}: rate must be in (0, 1000] Hz, got {hz}")
+            if not (math.isfinite(hz) and 0.0 <= hz <= 1000.0):
+                raise ValueError(f"{name}: rate must be in [0, 1000] Hz (0: off), got {hz}")
         return v
 
     @model_validator(mode="after")

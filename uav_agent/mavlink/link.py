@@ -291,6 +291,11 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+def _interval_us(rate_hz: float) -> float:
+    """MAV_CMD_SET_MESSAGE_INTERVAL's param2 for a rate (Hz): 1e6 / rate, or -1 (stop) for 0."""
+    return -1.0 if rate_hz <= 0 else 1e6 / float(rate_hz)
+
+
 def _quat_ok(q: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(q))) and abs(float(np.linalg.norm(q)) - 1.0) < QUAT_NORM_TOL
 
@@ -675,7 +680,7 @@ class MavlinkLink(FlightControllerLink):
         self._rates_requested_for = self._session
         for name, hz in self.cfg.message_rates_hz.items():
             msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
-            self._send_command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz), 0)
+            self._send_command_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, _interval_us(hz)), 0)
         g = self.cfg.gimbal
         if getattr(g, "take_control", False):
             self._send_command_long(mavlink.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE,
@@ -814,8 +819,7 @@ class MavlinkLink(FlightControllerLink):
 
     def set_message_interval(self, msg_id: int, rate_hz: float) -> CommandResult:
         """MAV_CMD_SET_MESSAGE_INTERVAL: stream ``msg_id`` at ``rate_hz`` (0 disables it)."""
-        interval = -1.0 if rate_hz <= 0 else 1e6 / float(rate_hz)
-        return self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), interval))
+        return self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (float(msg_id), _interval_us(rate_hz)))
 
     def request_autopilot_version(self, timeout_s: float | None = None) -> AutopilotVersion:
         """MAV_CMD_REQUEST_MESSAGE(AUTOPILOT_VERSION) and the answer; LinkError if none arrives."""
