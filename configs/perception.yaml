@@ -30,6 +30,8 @@ detector:
   track_margin_px: 24.0
   track_max_gap_s: 0.2             # only a frame that follows the last one (next seq, within 0.2 s) is tracked
   full_frame_every: 15             # and a full-frame search at least every 0.5 s (another tag, another level)
+  first_pass_win_size_px: 7        # a full-frame search thresholds with one 7 px window first, every window
+  first_pass_min_cell_px: 3.0      # only when that finds no tag with cells >= 3 px: cold 6.2 -> 2.5 ms (bench)
 pose:
   min_corners: 4
   min_tag_side_px: 16.0            # tags smaller than this (2 px per cell) stay out of the PnP

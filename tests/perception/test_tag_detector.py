@@ -323,3 +323,34 @@ def test_a_stream_is_tracked_and_tracking_finds_what_a_full_search_finds(bundle,
     d = tracked.detect(CameraFrame(stamp_s=10.0 + 2 / rate_hz, image=moved, seq=23))
     assert tracked.counters["track_lost"] == lost + 1
     assert d.pose is not None and np.linalg.norm(d.pose.p_N_in_C - p) < 0.02
+
+
+def test_the_one_window_first_pass_gives_the_full_search_pose(bundle, calib, view, rot_err_deg):
+    """A full-frame search thresholds with one window first (``first_pass_win_size_px``): where it
+    finds a tag with cells of >= ``first_pass_min_cell_px`` the pose is that of the every-window
+    search (same corners after the edge fit); a steep far tag is searched with every window."""
+    cfg = PerceptionConfig()
+    assert cfg.detector.first_pass_win_size_px is not None
+    every = BundleDetector(bundle, calib, cfg.model_copy(update={"detector": cfg.detector.model_copy(
+        update={"first_pass_win_size_px": None})}))
+    first = BundleDetector(bundle, calib, cfg)
+    for r, tilt, az in ((1.0, 20, 30), (2.5, 30, 20), (3.0, 45, 100)):
+        img, R, p = view(r, tilt, az, seed=int(10 * r))
+        a, b = first.detect_image(img), every.detect_image(img)
+        assert a.pose is not None and b.pose is not None
+        assert a.pose.tag_ids == b.pose.tag_ids
+        assert np.linalg.norm(a.pose.p_N_in_C - b.pose.p_N_in_C) < 2e-3
+        assert rot_err_deg(a.pose.R_C_N, b.pose.R_C_N) < 0.2
+        assert np.linalg.norm(a.pose.p_N_in_C - p) <= _target_m(r)
+    assert first.counters["first_pass_missed"] == first.counters["first_pass_small"] == 0
+    img, _, _ = view(5.0, 60, 37, seed=37)  # cells ~1.5 px across the tilt: every window
+    first.detect_image(img)
+    assert first.counters["first_pass_small"] + first.counters["first_pass_missed"] == 1
+
+
+def test_the_first_pass_window_must_be_odd():
+    from uav_agent.perception.config import TagDetectorConfig
+
+    with pytest.raises(ValueError, match="first_pass_win_size_px must be odd"):
+        TagDetectorConfig(first_pass_win_size_px=8)
+    assert TagDetectorConfig(first_pass_win_size_px=None).first_pass_win_size_px is None

@@ -74,11 +74,25 @@ class TagDetectorConfig(StrictModel):
     full_frame_every: int = Field(
         15, ge=1, le=10000, description="a full-frame search at least every this many frames (other tags, "
                                         "another level taking over): 0.5 s at 30 Hz")
+    first_pass_win_size_px: int | None = Field(
+        7, ge=3, le=101, description="a full-frame search thresholds with this one window first (px, odd) and "
+                                     "runs every window of adaptive_thresh_win_size_* only when that finds no tag "
+                                     "of the level; None: every window at once. Each window is a threshold and "
+                                     "contour pass over the whole frame: on the rendered accuracy grid 7 px alone "
+                                     "finds a pose in 136 of 143 views, misses none that meets the accuracy "
+                                     "targets, and takes 2.5 instead of 5.8 ms (p50, one core)")
+    first_pass_min_cell_px: float = Field(
+        3.0, ge=0.0, le=100.0, allow_inf_nan=False,
+        description="... and only a tag whose narrowest side spans this many px per cell (8 cells) counts as "
+                    "found by it: on smaller or steeply foreshortened tags one window gave corners the edge "
+                    "fit accepted with a covariance 4x too small (60 deg tilt at 4-5 m, NEES 93)")
 
     @model_validator(mode="after")
     def _window_order(self) -> "TagDetectorConfig":
         if self.adaptive_thresh_win_size_max_px < self.adaptive_thresh_win_size_min_px:
             raise ValueError("adaptive_thresh_win_size_max_px < adaptive_thresh_win_size_min_px")
+        if self.first_pass_win_size_px is not None and self.first_pass_win_size_px % 2 == 0:
+            raise ValueError(f"first_pass_win_size_px must be odd, got {self.first_pass_win_size_px}")
         return self
 
 

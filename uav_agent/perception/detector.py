@@ -75,6 +75,12 @@ def tag_side_px(corners_px: np.ndarray) -> float:
     return float(np.mean(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)))
 
 
+def _min_side_px(corners_px: np.ndarray) -> float:
+    """Shortest side (px) of a tag's (4, 2) corners."""
+    c = np.asarray(corners_px, float).reshape(4, 2)
+    return float(np.min(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)))
+
+
 def to_gray(image: np.ndarray) -> np.ndarray:
     import cv2
 
@@ -95,9 +101,9 @@ def so3_left_jacobian(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) + (1 - math.cos(th)) / th**2 * W + (th - math.sin(th)) / th**3 * (W @ W)
 
 
-def _make_aruco(cfg: TagDetectorConfig, dictionary_name: str, ids: list[int]):
+def _make_aruco(cfg: TagDetectorConfig, dictionary_name: str, ids: list[int], window_px: int | None = None):
     """An ArucoDetector for the given ids of the family (a sub-dictionary: reported ids are indices
-    into ``ids``)."""
+    into ``ids``); ``window_px``: threshold with that one window instead of the config's range."""
     import cv2
 
     params = cv2.aruco.DetectorParameters()
@@ -109,6 +115,8 @@ def _make_aruco(cfg: TagDetectorConfig, dictionary_name: str, ids: list[int]):
     params.adaptiveThreshWinSizeMin = cfg.adaptive_thresh_win_size_min_px
     params.adaptiveThreshWinSizeMax = cfg.adaptive_thresh_win_size_max_px
     params.adaptiveThreshWinSizeStep = cfg.adaptive_thresh_win_size_step_px
+    if window_px is not None:
+        params.adaptiveThreshWinSizeMin = params.adaptiveThreshWinSizeMax = window_px
     params.adaptiveThreshConstant = cfg.adaptive_thresh_constant
     params.minMarkerPerimeterRate = cfg.min_marker_perimeter_rate
     params.errorCorrectionRate = cfg.error_correction_rate
@@ -149,6 +157,9 @@ class BundleDetector:
         # identified in its parent's pass, so it cannot make OpenCV skip the parent (OpenCV 5.1
         # never identifies a candidate that contains an identified marker)
         self._aruco_levels = [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids) for ids in self._level_ids]
+        w = self.cfg.detector.first_pass_win_size_px
+        self._aruco_first = (None if w is None else
+                             [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids, w) for ids in self._level_ids])
         self._aruco_roi = [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids) for ids in self._level_ids]
         self._roi_params = [a.getDetectorParameters() for a in self._aruco_roi]
         self._Kinv = np.linalg.inv(calib.K)
@@ -215,12 +226,12 @@ class BundleDetector:
             # resolution, each hit then detected again at full resolution around it
             leaf = not any(self._children.get(i) for i in self._level_ids[k])
             if k == 0 or not leaf:
-                hits = self._detect(self._aruco_levels[k], self._level_ids[k], gray, 1.0)
+                hits = self._detect_full_frame(k, gray, 1.0)
             else:
                 if half is None:
                     half = cv2.resize(gray, (gray.shape[1] // 2, gray.shape[0] // 2), interpolation=cv2.INTER_AREA)
                 scale = half.shape[1] / gray.shape[1]
-                hits = self._detect(self._aruco_levels[k], self._level_ids[k], half, scale)
+                hits = self._detect_full_frame(k, half, scale)
                 refound: dict[int, np.ndarray] = {}
                 for i, cs in hits.items():
                     if len(cs) == 1:
@@ -248,6 +259,17 @@ class BundleDetector:
             unrefined = {i for k, i in enumerate(ids) if not ok[k]}
         self._previous = dict(found)
         return found, unrefined
+
+    def _detect_full_frame(self, level: int, image: np.ndarray, scale: float) -> dict[int, list[np.ndarray]]:
+        """One level's tags in the whole (possibly half-resolution) frame: the one-window first pass
+        (``first_pass_win_size_px``), then, when it finds none, every window."""
+        if self._aruco_first is not None:
+            hits = self._detect(self._aruco_first[level], self._level_ids[level], image, scale)
+            min_side_px = 8.0 * self.cfg.detector.first_pass_min_cell_px
+            if hits and all(_min_side_px(c) >= min_side_px for cs in hits.values() for c in cs):
+                return hits
+            self.counters["first_pass_missed" if not hits else "first_pass_small"] += 1
+        return self._detect(self._aruco_levels[level], self._level_ids[level], image, scale)
 
     def _detect(self, aruco, ids_of_level: list[int], image: np.ndarray, scale: float) -> dict[int, list[np.ndarray]]:
         """Run one detector; real id -> list of corner sets (full-image px, pixel centres kept)."""
