@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = REPO_ROOT / "configs"
 
-GRAVITY_MPS2 = 9.81
+GRAVITY_M_S2 = 9.81
 
 
 class ConfigError(ValueError):
@@ -165,9 +165,9 @@ class QuadrotorConfig(StrictModel):
     accel_max_m_s2: float = Field(3.0, gt=0.0)
 
     @property
-    def thrust_max_mps2(self) -> float:
+    def thrust_max_m_s2(self) -> float:
         """Largest mass-normalized collective thrust, m/s^2."""
-        return self.thrust_to_weight * GRAVITY_MPS2
+        return self.thrust_to_weight * GRAVITY_M_S2
 
 
 class UGVConfig(StrictModel):

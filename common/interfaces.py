@@ -44,7 +44,7 @@ class Command:
     """Mass-normalized collective thrust T (m/s^2) along +z_B, body rates Omega_B (3,) rad/s in B,
     gimbal rate theta_dot (rad/s). ``status`` says how it was obtained (e.g. 'ok', 'fallback_shift')."""
 
-    thrust_mps2: float
+    thrust_m_s2: float
     omega_B: np.ndarray
     gimbal_rate: float
     status: str = "ok"

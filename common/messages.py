@@ -326,13 +326,13 @@ class UAVTelemetry(Message):
     """Autopilot telemetry, already converted from PX4's NED/FRD by the MAVLink link.
 
     q_W_B: attitude quaternion wxyz (W z-up, B FLU), unit norm; omega_B (3,) body rates rad/s in
-    B; thrust_mps2: mass-normalized collective thrust along +z_B (m/s^2) last commanded;
+    B; thrust_m_s2: mass-normalized collective thrust along +z_B (m/s^2) last commanded;
     armed / offboard: autopilot state; battery_v: pack voltage (V), None if unknown.
     """
 
     q_W_B: tuple[UnitComponent, UnitComponent, UnitComponent, UnitComponent]
     omega_B: tuple[Rate, Rate, Rate]
-    thrust_mps2: Annotated[float, Field(ge=0.0, le=500.0)] = 0.0
+    thrust_m_s2: Annotated[float, Field(ge=0.0, le=500.0)] = 0.0
     armed: bool = False
     offboard: bool = False
     battery_v: Annotated[float, Field(ge=0.0, le=1000.0)] | None = None

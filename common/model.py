@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from common.camera import project_point
-from common.config import GRAVITY_MPS2, CameraConfig, GimbalConfig
+from common.config import GRAVITY_M_S2, CameraConfig, GimbalConfig
 from common.rotations import R_C_B as np_R_C_B
 from common.rotations import quat_to_rot as np_quat_to_rot
 
@@ -52,7 +52,7 @@ class ModelParams:
     fx_px: float
     fy_px: float
     p_C_in_B: tuple[float, float, float]
-    gravity: float = GRAVITY_MPS2
+    gravity: float = GRAVITY_M_S2
 
     @classmethod
     def from_config(cls, camera: CameraConfig, gimbal: GimbalConfig) -> "ModelParams":

@@ -99,7 +99,7 @@ def _as_controller(obj: Union[Controller, ControllerFactory], reference: Referen
 
 def _finite_command(cmd: Command) -> bool:
     return bool(
-        math.isfinite(cmd.thrust_mps2) and np.all(np.isfinite(cmd.omega_B)) and math.isfinite(cmd.gimbal_rate)
+        math.isfinite(cmd.thrust_m_s2) and np.all(np.isfinite(cmd.omega_B)) and math.isfinite(cmd.gimbal_rate)
     )
 
 
@@ -142,7 +142,7 @@ class SimWorld:
         self.gimbal.set_rate(cmd.gimbal_rate)
         omega_cmd = np.asarray(cmd.omega_B, dtype=float)
         for _ in range(self.n_sub):
-            self.quad.step(cmd.thrust_mps2, omega_cmd, self.dt_phys)
+            self.quad.step(cmd.thrust_m_s2, omega_cmd, self.dt_phys)
             self.gimbal.step(self.dt_phys)
             self.ugv.step(self.dt_phys)
 
@@ -262,7 +262,7 @@ class TrialRecorder:
         S = self.S
         if obs is not None:
             S["x_meas"][k], S["meas_visible"][k] = obs.x_rel, obs.target_visible
-        S["cmd_thrust"][k], S["cmd_omega"][k], S["cmd_gimbal_rate"][k] = cmd.thrust_mps2, cmd.omega_B, cmd.gimbal_rate
+        S["cmd_thrust"][k], S["cmd_omega"][k], S["cmd_gimbal_rate"][k] = cmd.thrust_m_s2, cmd.omega_B, cmd.gimbal_rate
 
     def series(self, n: int) -> dict[str, np.ndarray]:
         return {name: arr[:n] for name, arr in self.S.items()}

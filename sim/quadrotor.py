@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from rotorpy.vehicles.multirotor import Multirotor
 
-from common.config import GRAVITY_MPS2, QuadrotorConfig
+from common.config import GRAVITY_M_S2, QuadrotorConfig
 from common.rotations import quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 from sim.config import QuadrotorPlantConfig
 
@@ -56,7 +56,7 @@ def rotorpy_params(quad: QuadrotorConfig, plant: QuadrotorPlantConfig) -> dict:
     so that the maximum total thrust is thrust_to_weight * m * g."""
     d = plant.arm_length_m
     s = math.sqrt(0.5)
-    thrust_max_N = quad.thrust_to_weight * quad.mass_kg * GRAVITY_MPS2
+    thrust_max_N = quad.thrust_to_weight * quad.mass_kg * GRAVITY_M_S2
     rotor_speed_max = math.sqrt(thrust_max_N / 4.0 / plant.k_eta_N_per_rad2_s2)
     Ixx, Iyy, Izz = plant.inertia_kg_m2
     return {
@@ -120,7 +120,7 @@ class QuadrotorState:
 class QuadrotorPlant:
     """rotorpy multirotor in cmd_ctbr with the flight controller's command envelope.
 
-    ``step(thrust_mps2, omega_B, dt_s)`` saturates the command, runs rotorpy's body-rate loop
+    ``step(thrust_m_s2, omega_B, dt_s)`` saturates the command, runs rotorpy's body-rate loop
     and rotor allocation once (zero-order hold over dt_s, as rotorpy does) and integrates the
     ODE with the configured integrator. ``state`` is the world truth.
     """
@@ -139,7 +139,7 @@ class QuadrotorPlant:
         self.params = rotorpy_params(quad, plant)
         ig = plant.integrator
         kwargs = {"method": ig.method, "rtol": ig.rtol, "atol": ig.atol} if ig.kind == "solve_ivp" else None
-        hover_speed = math.sqrt(quad.mass_kg * GRAVITY_MPS2 / 4.0 / plant.k_eta_N_per_rad2_s2)
+        hover_speed = math.sqrt(quad.mass_kg * GRAVITY_M_S2 / 4.0 / plant.k_eta_N_per_rad2_s2)
         q0 = np.asarray(q0_W_B, dtype=float)
         self._rp_state = {
             "x": np.array(p0_in_W, dtype=float),
@@ -158,14 +158,14 @@ class QuadrotorPlant:
             integrator_kwargs=kwargs,
         )
         self._deriv = RotorpyDerivative(self.vehicle)
-        self.thrust_max_mps2 = quad.thrust_max_mps2
+        self.thrust_max_m_s2 = quad.thrust_max_m_s2
         self.t_s = 0.0
         self.last_command = (0.0, np.zeros(3))
         self._a = np.zeros(3)
 
     @property
-    def hover_thrust_mps2(self) -> float:
-        return GRAVITY_MPS2
+    def hover_thrust_m_s2(self) -> float:
+        return GRAVITY_M_S2
 
     @property
     def state(self) -> QuadrotorState:
@@ -192,18 +192,18 @@ class QuadrotorPlant:
         if rotor_speeds is not None:
             s["rotor_speeds"] = np.array(rotor_speeds, dtype=float)
 
-    def saturate(self, thrust_mps2: float, omega_B: np.ndarray) -> tuple[float, np.ndarray]:
+    def saturate(self, thrust_m_s2: float, omega_B: np.ndarray) -> tuple[float, np.ndarray]:
         """The flight controller's envelope: T in [0, T_max] (m/s^2), |Omega_i| <= body_rate_max."""
         w_max = self.quad.body_rate_max_rad_s
-        T = min(max(float(thrust_mps2), 0.0), self.thrust_max_mps2)
+        T = min(max(float(thrust_m_s2), 0.0), self.thrust_max_m_s2)
         w = np.clip(np.asarray(omega_B, dtype=float).reshape(3), -w_max, w_max)
         return T, w
 
-    def step(self, thrust_mps2: float, omega_B: np.ndarray, dt_s: float) -> QuadrotorState:
+    def step(self, thrust_m_s2: float, omega_B: np.ndarray, dt_s: float) -> QuadrotorState:
         """Advance dt_s (s) holding the saturated (T m/s^2, Omega_B rad/s) command."""
-        T, w = self.saturate(thrust_mps2, omega_B)
+        T, w = self.saturate(thrust_m_s2, omega_B)
         if not (math.isfinite(T) and np.all(np.isfinite(w))):
-            T, w = self.hover_thrust_mps2, np.zeros(3)
+            T, w = self.hover_thrust_m_s2, np.zeros(3)
         self.last_command = (T, w)
         control = {"cmd_thrust": T * self.quad.mass_kg, "cmd_w": w}
         v_before = self._rp_state["v"].copy()
@@ -395,7 +395,7 @@ def measure_integrators(duration_s: float = 2.0, dt_s: float = 0.01, seeds: int 
     rows = []
     refs, inputs = [], []
     for seed in range(seeds):
-        u = _random_inputs(np.random.default_rng(seed), n, 10, GRAVITY_MPS2)
+        u = _random_inputs(np.random.default_rng(seed), n, 10, GRAVITY_M_S2)
         inputs.append(u)
         refs.append(run(ref_ig, u)[0])
     for name, ig in candidates.items():
@@ -427,7 +427,7 @@ def measure_rate_loop(dt_s: float = 0.01, step_rad_s: float = 0.5, axis: int = 0
     cmd[axis] = step_rad_s
     ts, ws = [0.0], [0.0]
     for k in range(60):
-        st = p.step(GRAVITY_MPS2, cmd, dt_s)
+        st = p.step(GRAVITY_M_S2, cmd, dt_s)
         ts.append((k + 1) * dt_s)
         ws.append(st.omega_B[axis])
     ws = np.array(ws)

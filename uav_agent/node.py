@@ -303,7 +303,7 @@ class UAVAgent:
         if self.link.health().alive:  # nothing to command before the autopilot is heard
             try:
                 if streaming:
-                    ok = self.link.send_rates_thrust(cmd.thrust_mps2, cmd.omega_B)
+                    ok = self.link.send_rates_thrust(cmd.thrust_m_s2, cmd.omega_B)
                     self.counts["setpoints" if ok else "setpoints_refused"] += 1
                     if ok:
                         self._setpoint_sent()

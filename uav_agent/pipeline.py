@@ -331,6 +331,6 @@ class UAVPipeline:
             self.counters.nonfinite_setpoints += int(res.nonfinite)
             self.counters.envelope_violations += res.violations
             cmd = res.command
-            self._u_last = np.array([cmd.thrust_mps2, *np.asarray(cmd.omega_B, dtype=float), cmd.gimbal_rate])
+            self._u_last = np.array([cmd.thrust_m_s2, *np.asarray(cmd.omega_B, dtype=float), cmd.gimbal_rate])
             self.last_command = cmd
             return cmd

@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from common.config import GRAVITY_MPS2, VehicleConfig
+from common.config import GRAVITY_M_S2, VehicleConfig
 from common.interfaces import Command
 from common.mathutil import clamp
 
@@ -25,8 +25,8 @@ class SetpointLimits:
     """thrust_min/max (m/s^2, mass-normalized), body_rate_max (rad/s, each axis), gimbal angle
     range (rad) and rate limit (rad/s), and the control period (s) the gimbal bound looks ahead."""
 
-    thrust_min_mps2: float
-    thrust_max_mps2: float
+    thrust_min_m_s2: float
+    thrust_max_m_s2: float
     body_rate_max_rad_s: float
     gimbal_angle_min: float
     gimbal_angle_max: float
@@ -36,7 +36,7 @@ class SetpointLimits:
     @classmethod
     def from_vehicle(cls, vehicle: VehicleConfig, period_s: float) -> "SetpointLimits":
         q, g = vehicle.quadrotor, vehicle.gimbal
-        return cls(0.0, q.thrust_max_mps2, q.body_rate_max_rad_s, g.angle_min, g.angle_max, g.rate_max, period_s)
+        return cls(0.0, q.thrust_max_m_s2, q.body_rate_max_rad_s, g.angle_min, g.angle_max, g.rate_max, period_s)
 
 
 @dataclass(frozen=True)
@@ -51,14 +51,14 @@ class SanitizeResult:
 
 def hover_command(status: str = "sanitized_hover") -> Command:
     """Level hover thrust, no body rates, gimbal still."""
-    return Command(thrust_mps2=GRAVITY_MPS2, omega_B=np.zeros(3), gimbal_rate=0.0, status=status)
+    return Command(thrust_m_s2=GRAVITY_M_S2, omega_B=np.zeros(3), gimbal_rate=0.0, status=status)
 
 
 def sanitize(cmd: Command, limits: SetpointLimits, gimbal_angle: float | None) -> SanitizeResult:
     """``cmd`` made finite and clamped to ``limits``; ``gimbal_angle`` (rad, the current estimate or
     feedback; None when unknown) bounds the gimbal rate so one period cannot leave the range."""
     omega = np.asarray(cmd.omega_B, dtype=float).reshape(-1)
-    values = (cmd.thrust_mps2, *omega.tolist(), cmd.gimbal_rate)
+    values = (cmd.thrust_m_s2, *omega.tolist(), cmd.gimbal_rate)
     if omega.shape != (3,) or not all(math.isfinite(v) for v in values):
         return SanitizeResult(hover_command(), True, 0)
     violations = 0
@@ -70,7 +70,7 @@ def sanitize(cmd: Command, limits: SetpointLimits, gimbal_angle: float | None) -
             violations += 1
         return c
 
-    thrust = lim(float(cmd.thrust_mps2), limits.thrust_min_mps2, limits.thrust_max_mps2)
+    thrust = lim(float(cmd.thrust_m_s2), limits.thrust_min_m_s2, limits.thrust_max_m_s2)
     r = limits.body_rate_max_rad_s
     omega_c = np.array([lim(float(w), -r, r) for w in omega])
     lo, hi = -limits.gimbal_rate_max_rad_s, limits.gimbal_rate_max_rad_s
@@ -81,4 +81,4 @@ def sanitize(cmd: Command, limits: SetpointLimits, gimbal_angle: float | None) -
     rate = lim(float(cmd.gimbal_rate), lo, hi)
     if not violations:
         return SanitizeResult(cmd, False, 0)
-    return SanitizeResult(replace(cmd, thrust_mps2=thrust, omega_B=omega_c, gimbal_rate=rate), False, violations)
+    return SanitizeResult(replace(cmd, thrust_m_s2=thrust, omega_B=omega_c, gimbal_rate=rate), False, violations)

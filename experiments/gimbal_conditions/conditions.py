@@ -163,7 +163,7 @@ def figure_series(series: dict, rate_hz: float = FIGURE_HZ) -> dict:
 def run_condition_job(job: ConditionJob) -> dict:
     """Fly the condition with COPA and ``job.predictor``; the row: metrics, ``condition_stats``,
     envelope counts, the UGV circle and reference, and the decimated ``series`` for the figure."""
-    from common.config import GRAVITY_MPS2
+    from common.config import GRAVITY_M_S2
     from experiments.trial import envelope_fields, simulate
     from sim.scenario import Scenario
 
@@ -183,7 +183,7 @@ def run_condition_job(job: ConditionJob) -> dict:
         "height_m": scenario.reference.height_m,
         "required_accel_m_s2": (a_req := required_accel_m_s2(ugv["speed_m_s"], ugv["omega_rad_s"],
                                                              scenario.reference.rate_rad_s, scenario.reference.radius_m)),
-        "required_tilt_deg": math.degrees(math.atan2(a_req, GRAVITY_MPS2)),
+        "required_tilt_deg": math.degrees(math.atan2(a_req, GRAVITY_M_S2)),
         **result.metrics.as_dict(),
         **condition_stats(s, job.settle_s, limit, cam.u_max_px, cam.v_max_px),
         **envelope_fields(vehicle, s),

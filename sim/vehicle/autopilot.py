@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.config import GRAVITY_MPS2, QuadrotorConfig
+from common.config import GRAVITY_M_S2, QuadrotorConfig
 from common.rotations import quat_to_rot
 from sim.vehicle.config import AutopilotGainsConfig
 from uav_agent.mavlink import px4
@@ -69,12 +69,12 @@ class PositionController:
             if n > g.integral_limit_m_s2:
                 self.integral *= g.integral_limit_m_s2 / n
         a_sp = g.velocity_gain_per_s * e_v + self.integral
-        a_xy_max = GRAVITY_MPS2 * math.tan(self.tilt_max)
+        a_xy_max = GRAVITY_M_S2 * math.tan(self.tilt_max)
         axy = math.hypot(a_sp[0], a_sp[1])
         if axy > a_xy_max:
             a_sp[:2] *= a_xy_max / axy
-        f = a_sp + GRAVITY_MPS2 * E_Z
-        f[2] = max(f[2], 0.3 * GRAVITY_MPS2)
+        f = a_sp + GRAVITY_M_S2 * E_Z
+        f[2] = max(f[2], 0.3 * GRAVITY_M_S2)
         return self.thrust_and_rates(q_W_B, f, target.yaw_rad)
 
     def thrust_and_rates(self, q_W_B: np.ndarray, f_W: np.ndarray, yaw_rad: float) -> tuple[float, np.ndarray]:
@@ -86,7 +86,7 @@ class PositionController:
         y_des /= np.linalg.norm(y_des)
         x_des = np.cross(y_des, z_des)
         R_des = np.column_stack([x_des, y_des, z_des])
-        T = min(self.quad.thrust_max_mps2, max(0.0, float(f_W @ R[:, 2])))
+        T = min(self.quad.thrust_max_m_s2, max(0.0, float(f_W @ R[:, 2])))
         return T, self.attitude_rates(R, R_des)
 
     def attitude_rates(self, R: np.ndarray, R_des: np.ndarray) -> np.ndarray:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.config import GRAVITY_MPS2, VehicleConfig
+from common.config import GRAVITY_M_S2, VehicleConfig
 from common.mathutil import clamp
 from common.rotations import quat_from_yaw, quat_to_rot
 from sim.config import SimConfig
@@ -165,7 +165,7 @@ class SimVehicle:
                                         quat_from_yaw(yaw_of(init.q_W_B)))
             self.plant.place(p0, np.zeros(3), quat_from_yaw(yaw_of(init.q_W_B)), np.zeros(3), np.zeros(4))
         self.gimbal = GimbalServo(vehicle.gimbal, sim_cfg.gimbal, init.gimbal_angle_rad)
-        self.hover_thrust = self.plant.hover_thrust_mps2 / self.plant.thrust_max_mps2  # true MPC_THR_HOVER
+        self.hover_thrust = self.plant.hover_thrust_m_s2 / self.plant.thrust_max_m_s2  # true MPC_THR_HOVER
         self.params = ParamStore(cfg.params.model_dump(), self.hover_thrust)
         self.commander = Commander(self.params)
         self.navigator = Navigator(self.params, g0)
@@ -645,9 +645,9 @@ class SimVehicle:
     def _imu(self):
         s, _, w = self._q_ned()
         R = quat_to_rot(s.q_W_B)
-        f_B = R.T @ (self._accel_W + np.array([0.0, 0.0, GRAVITY_MPS2]))  # specific force, FLU
+        f_B = R.T @ (self._accel_W + np.array([0.0, 0.0, GRAVITY_M_S2]))  # specific force, FLU
         if self.on_ground and not self.commander.armed:
-            f_B = R.T @ np.array([0.0, 0.0, GRAVITY_MPS2])
+            f_B = R.T @ np.array([0.0, 0.0, GRAVITY_M_S2])
         acc = frames.flu_to_frd(f_B)
         mag = frames.flu_to_frd(R.T @ np.array([0.02, 0.21, -0.43]))  # Zurich-like field in ENU, gauss
         alt = self.cfg.home.alt_amsl_m + s.p_B_in_W[2] - self.cfg.ground_z_m
@@ -701,7 +701,7 @@ class SimVehicle:
         b = self.cfg.battery
         remaining = max(0.0, 1.0 - self.armed_time_s / b.flight_time_s)
         volts = b.empty_v + (b.full_v - b.empty_v) * remaining
-        current = b.hover_current_a * self.command[0] / GRAVITY_MPS2 if self.commander.armed else 0.5
+        current = b.hover_current_a * self.command[0] / GRAVITY_M_S2 if self.commander.armed else 0.5
         return self.mav.sys_status_encode(SENSORS, SENSORS, SENSORS, 250, int(volts * 1e3), int(current * 100),
                                           int(round(remaining * 100)), 0, 0, 0, 0, 0, 0)
 

@@ -9,7 +9,7 @@ def test_vehicle_yaml_loads_with_paper_camera():
     # f_x from the horizontal FOV: 320 / tan(53 deg)
     assert v.camera.fx_px == pytest.approx(241.14, abs=0.01)
     assert v.camera.fy_px == pytest.approx(227.75, abs=0.01)
-    assert v.quadrotor.thrust_max_mps2 == pytest.approx(2.5 * 9.81)
+    assert v.quadrotor.thrust_max_m_s2 == pytest.approx(2.5 * 9.81)
 
 
 def test_unknown_field_is_named():

@@ -28,7 +28,7 @@ def closed_loop(method, vehicle, params, seconds, x0=None, ugv=(0.0, 0.0, 0.0)):
     for i in range(int(seconds / 0.01)):
         t = i * 0.01
         cmd = ctl.step(Observation(t, x.copy(), True, (UGVMotion(t, v_x, a_x, w_z),)))
-        u = np.array([cmd.thrust_mps2, *cmd.omega_B, cmd.gimbal_rate])
+        u = np.array([cmd.thrust_m_s2, *cmd.omega_B, cmd.gimbal_rate])
         psi = np.array([a_x, v_x * w_z, 0, 0, 0, w_z])
         x = np.asarray(plant.F(x, u, psi)).ravel()
         v_x += 0.01 * a_x

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from common.config import GRAVITY_MPS2
+from common.config import GRAVITY_M_S2
 from common.interfaces import Observation, UGVMotion
 from common.model import (
     IX_THETA, IX_UI, NX, ActivePerceptionModel, consistent_image_state, target_in_camera_np,
@@ -223,7 +223,7 @@ def _fall_behind(cfg, vehicle, params, seconds=7.0):
         a_x = 3.0 if v_x < 9.5 else 0.0
         w = -min(0.8, 3.0 / v_x)
         cmd = ctl.step(Observation(t, x.copy(), True, (UGVMotion(t, v_x, a_x, w),)))
-        u = np.array([cmd.thrust_mps2, *cmd.omega_B, cmd.gimbal_rate])
+        u = np.array([cmd.thrust_m_s2, *cmd.omega_B, cmd.gimbal_rate])
         x = np.asarray(plant.F(x, u, target_motion_from_primitives(v_x, a_x, w))).ravel()
         v_x += dt * a_x
         z.append(x[2])
@@ -240,7 +240,7 @@ def test_height_floor_holds_when_falling_behind(load_untimed, vehicle, params):
     assert d_max > 3.5  # it did fall behind (and was not pulled down to catch up)
     assert abs(z_end - 2.0) < 0.1
     old = cfg.model_copy(update={"height_constraint": False, "envelope_constraint": False,
-                                 "thrust_max_mps2": GRAVITY_MPS2 + vehicle.quadrotor.accel_max_m_s2})
+                                 "thrust_max_m_s2": GRAVITY_M_S2 + vehicle.quadrotor.accel_max_m_s2})
     z_old, _, _ = _fall_behind(old, vehicle, params)
     assert z_old < cfg.height_floor_m - 0.5
 
@@ -421,8 +421,8 @@ def test_thrust_box_is_the_airframes(copa, vehicle):
     """Hard thrust bounds: the airframe's thrust-to-weight above (holding height while tilted needs
     more than g + a_max), g - a_max below."""
     b = copa.bounds
-    assert b.thrust_max == pytest.approx(vehicle.quadrotor.thrust_to_weight * GRAVITY_MPS2)
-    assert b.thrust_min == pytest.approx(GRAVITY_MPS2 - vehicle.quadrotor.accel_max_m_s2)
+    assert b.thrust_max == pytest.approx(vehicle.quadrotor.thrust_to_weight * GRAVITY_M_S2)
+    assert b.thrust_min == pytest.approx(GRAVITY_M_S2 - vehicle.quadrotor.accel_max_m_s2)
     assert b.rate_max == vehicle.quadrotor.body_rate_max_rad_s
 
 
@@ -433,7 +433,7 @@ def test_hover_fallback_levels_the_uav(copa):
 
     x = np.zeros(NX)
     x[6] = 1.0
-    assert np.allclose(copa.hover_command(x), [GRAVITY_MPS2, 0, 0, 0, 0])
+    assert np.allclose(copa.hover_command(x), [GRAVITY_M_S2, 0, 0, 0, 0])
     rng = np.random.default_rng(5)
     for _ in range(20):
         tilt = rng.uniform(0.05, 0.6)
@@ -446,9 +446,9 @@ def test_hover_fallback_levels_the_uav(copa):
         dR = R @ np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
         assert dR[2, 2] > 0.0  # cos(tilt) = R[2, 2] increases: the UAV levels
         assert np.all(np.abs(w) <= copa.bounds.rate_max + 1e-12) and w[2] == 0.0 and u[4] == 0.0
-        assert u[0] == pytest.approx(min(GRAVITY_MPS2 / R[2, 2], copa.bounds.thrust_max))
+        assert u[0] == pytest.approx(min(GRAVITY_M_S2 / R[2, 2], copa.bounds.thrust_max))
     x[6:10] = np.nan
-    assert np.allclose(copa.hover_command(x), [GRAVITY_MPS2, 0, 0, 0, 0])
+    assert np.allclose(copa.hover_command(x), [GRAVITY_M_S2, 0, 0, 0, 0])
 
 
 def test_quaternion_sign_flip_of_x0_does_not_change_the_step(load_untimed, vehicle):

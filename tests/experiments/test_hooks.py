@@ -18,7 +18,7 @@ def test_step_hook_sees_every_step_and_the_mpc_plan():
     seen = []
 
     def on_step(obs, cmd, ctrl):
-        seen.append((obs.t_s, cmd.thrust_mps2, np.array(ctrl.last_solution.x)))
+        seen.append((obs.t_s, cmd.thrust_m_s2, np.array(ctrl.last_solution.x)))
 
     make = controller_factory("coni", vehicle)
     hooked = run_trial(sc, lambda ref: StepHook(make(ref), on_step), vehicle, sim_cfg, record=True)

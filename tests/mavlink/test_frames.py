@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from common.config import GRAVITY_MPS2
+from common.config import GRAVITY_M_S2
 from common.rotations import R_C_B, quat_from_axis_angle, quat_to_rot
 from uav_agent.mavlink import frames
 
@@ -66,11 +66,11 @@ def test_euler_round_trip():
 
 def test_thrust_normalization_both_ways():
     hover = 0.4
-    assert frames.thrust_to_normalized(GRAVITY_MPS2, hover) == pytest.approx(hover)
-    assert frames.thrust_to_normalized(2 * GRAVITY_MPS2, hover) == pytest.approx(0.8)
+    assert frames.thrust_to_normalized(GRAVITY_M_S2, hover) == pytest.approx(hover)
+    assert frames.thrust_to_normalized(2 * GRAVITY_M_S2, hover) == pytest.approx(0.8)
     assert frames.thrust_to_normalized(100.0, hover) == 1.0  # clipped
     assert frames.thrust_to_normalized(-3.0, hover) == 0.0
-    for T in np.linspace(0.0, GRAVITY_MPS2 / hover, 11):
+    for T in np.linspace(0.0, GRAVITY_M_S2 / hover, 11):
         assert frames.normalized_to_thrust(frames.thrust_to_normalized(T, hover), hover) == pytest.approx(T)
     with pytest.raises(ValueError):
         frames.thrust_to_normalized(math.nan, hover)

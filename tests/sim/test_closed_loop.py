@@ -13,8 +13,8 @@ class HoverController:
 
     name = "hover"
 
-    def __init__(self, thrust_mps2: float = 9.81):
-        self.thrust = thrust_mps2
+    def __init__(self, thrust_m_s2: float = 9.81):
+        self.thrust = thrust_m_s2
         self.calls = 0
         self.reset_at = None
 
@@ -75,7 +75,7 @@ def test_ugv_driving_away_ends_out_of_range(vehicle, sim_cfg):
 
 
 def test_falling_ends_crashed(vehicle, sim_cfg):
-    r = run_trial(scenario(3.0), HoverController(thrust_mps2=0.0), vehicle, sim_cfg)
+    r = run_trial(scenario(3.0), HoverController(thrust_m_s2=0.0), vehicle, sim_cfg)
     assert r.exit_status is TrialExit.CRASHED and r.metrics.outcome is Outcome.FAILED
 
 

@@ -30,7 +30,7 @@ import math
 import numpy as np
 import pytest
 
-from common.config import GRAVITY_MPS2
+from common.config import GRAVITY_M_S2
 from common.model import ActivePerceptionModel, ModelParams, target_motion_from_primitives
 from common.rotations import quat_from_yaw, rot_z
 from sim.gimbal import GimbalServo
@@ -77,7 +77,7 @@ def simulate(vehicle, sim_cfg, params, rng, speeds, yaw_rates, inputs=None, omeg
         n = N // HOLD
         inputs = np.column_stack(
             [
-                GRAVITY_MPS2 + rng.uniform(-1.5, 1.5, n),
+                GRAVITY_M_S2 + rng.uniform(-1.5, 1.5, n),
                 rng.uniform(-0.4, 0.4, (n, 2)),
                 rng.uniform(-0.3, 0.3, n),
                 rng.uniform(-0.5, 0.5, n),
@@ -153,7 +153,7 @@ def test_a_ugv_yaw_rate_step_shows_the_omitted_beta_term(vehicle, sim_cfg, param
     """UAV at hover, UGV yaw rate stepping 0 -> dw: the model (no -dOmega_N/dt x p term) misses the
     apparent tangential motion. Its size is |p| dw (T - tau (1 - exp(-T / tau))) with tau the UGV's
     yaw-rate time constant: 0.32 m for |p| = 1 m, dw = 0.4 rad/s, T = 1 s."""
-    hover = np.tile([GRAVITY_MPS2, 0.0, 0.0, 0.0, 0.0], (N // HOLD, 1))
+    hover = np.tile([GRAVITY_M_S2, 0.0, 0.0, 0.0, 0.0], (N // HOLD, 1))
     dw = 0.4
     # aerodynamics off to isolate the beta term (drag at 2 m/s alone is ~0.1 m over 1 s)
     sim_cfg = sim_cfg.model_copy(update={"quadrotor": sim_cfg.quadrotor.model_copy(update={"aero": False})})

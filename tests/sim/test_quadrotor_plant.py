@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from rotorpy.vehicles.multirotor import Multirotor
 
-from common.config import GRAVITY_MPS2, QuadrotorConfig
+from common.config import GRAVITY_M_S2, QuadrotorConfig
 from sim.config import IntegratorConfig, QuadrotorPlantConfig
 from sim.quadrotor import QuadrotorPlant, measure_rate_loop, rotorpy_params
 
@@ -36,23 +36,23 @@ def test_restated_derivative_equals_rotorpy(plant_cfg):
 def test_thrust_to_weight_and_envelope(plant_cfg):
     quad = QuadrotorConfig()
     params = rotorpy_params(quad, plant_cfg)
-    assert 4 * params["k_eta"] * params["rotor_speed_max"] ** 2 == pytest.approx(2.5 * 2.0 * GRAVITY_MPS2)
+    assert 4 * params["k_eta"] * params["rotor_speed_max"] ** 2 == pytest.approx(2.5 * 2.0 * GRAVITY_M_S2)
     p = QuadrotorPlant(quad, plant_cfg, p0_in_W=(0, 0, 10))
     T, w = p.saturate(100.0, np.array([3.0, -3.0, 0.2]))
-    assert T == pytest.approx(quad.thrust_max_mps2)
+    assert T == pytest.approx(quad.thrust_max_m_s2)
     assert np.allclose(w, [1.0, -1.0, 0.2])
     assert p.saturate(-5.0, np.zeros(3))[0] == 0.0
     # full thrust, level, no aero: climbs at (T/W - 1) g once the motors spun up (tau_m = 0.02 s)
     p = QuadrotorPlant(quad, plant_cfg.model_copy(update={"aero": False}), p0_in_W=(0, 0, 10))
     for _ in range(20):
         st = p.step(100.0, np.zeros(3), DT)
-    assert st.a_B_in_W[2] == pytest.approx(1.5 * GRAVITY_MPS2, rel=0.01)
+    assert st.a_B_in_W[2] == pytest.approx(1.5 * GRAVITY_M_S2, rel=0.01)
 
 
 def test_hover_holds(plant_cfg):
     p = QuadrotorPlant(QuadrotorConfig(), plant_cfg, p0_in_W=(0, 0, 5))
     for _ in range(200):
-        st = p.step(GRAVITY_MPS2, np.zeros(3), DT)
+        st = p.step(GRAVITY_M_S2, np.zeros(3), DT)
     assert np.linalg.norm(st.p_B_in_W - [0, 0, 5]) < 1e-3
     assert np.linalg.norm(st.omega_B) < 1e-6
 
@@ -69,7 +69,7 @@ def test_rk4_agrees_with_solve_ivp(plant_cfg):
     """Same ODE (rate loop held per step), two integrators: the cheap one is accurate."""
     rng = np.random.default_rng(3)
     u = np.repeat(
-        np.column_stack([GRAVITY_MPS2 + rng.uniform(-2, 2, 5), rng.uniform(-1, 1, (5, 3))]), 10, axis=0
+        np.column_stack([GRAVITY_M_S2 + rng.uniform(-2, 2, 5), rng.uniform(-1, 1, (5, 3))]), 10, axis=0
     )
     out = []
     for ig in (

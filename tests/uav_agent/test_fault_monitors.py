@@ -201,7 +201,7 @@ def test_a_non_finite_qp_solution_is_answered_by_the_shifted_plan_then_hover_nev
         inj.before_step(t, clock=lambda: t)
         cmd = ctl.step(Observation(t, x.copy(), True, (UGVMotion(t, 1.0, 0.0, 0.0),)))
         res = sanitize(cmd, limits, float(x[-1]))
-        assert not res.nonfinite and np.isfinite([cmd.thrust_mps2, *cmd.omega_B, cmd.gimbal_rate]).all()
+        assert not res.nonfinite and np.isfinite([cmd.thrust_m_s2, *cmd.omega_B, cmd.gimbal_rate]).all()
         statuses.append(cmd.status)
     during = statuses[50:100]
     n_shift = ctl.cfg.max_shift_fallbacks

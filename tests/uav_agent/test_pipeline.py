@@ -40,7 +40,7 @@ def state(theta=0.0):
 
 
 def hover(**kw):
-    return Command(**{"thrust_mps2": 9.81, "omega_B": np.zeros(3), "gimbal_rate": 0.0, **kw})
+    return Command(**{"thrust_m_s2": 9.81, "omega_B": np.zeros(3), "gimbal_rate": 0.0, **kw})
 
 
 def test_truth_perception_passes_the_measurement_and_keeps_a_pruned_ugv_history():
@@ -64,10 +64,10 @@ def test_truth_perception_passes_the_measurement_and_keeps_a_pruned_ugv_history(
 
 
 def test_every_command_is_sanitized_and_counted():
-    p = UAVPipeline(Scripted(hover(thrust_mps2=math.nan)), Perception.TRUTH, LIMITS)
+    p = UAVPipeline(Scripted(hover(thrust_m_s2=math.nan)), Perception.TRUTH, LIMITS)
     p.on_relative_state(RelativeStateMeasurement(0.0, state(), True))
     cmd = p.step(0.0)
-    assert cmd.thrust_mps2 == pytest.approx(9.81) and np.all(cmd.omega_B == 0) and cmd.gimbal_rate == 0.0
+    assert cmd.thrust_m_s2 == pytest.approx(9.81) and np.all(cmd.omega_B == 0) and cmd.gimbal_rate == 0.0
     assert p.counters.nonfinite_setpoints == 1 and p.last_raw_command.status == "ok"
     p2 = UAVPipeline(Scripted(hover(omega_B=np.array([5.0, 0.0, -5.0]), gimbal_rate=10.0)), "truth", LIMITS)
     p2.on_relative_state(RelativeStateMeasurement(0.0, state(), True))

@@ -80,7 +80,7 @@ def model_closed_loop(method: str = "copa", n_steps: int = 2000, *, cfg: MPCConf
         w_z = 0.4 * np.sin(0.13 * t + ph[1])
         obs = Observation(t, x.copy(), True, (UGVMotion(t, v_x, a_x, w_z),))
         cmd = ctl.step(obs)
-        u = np.array([cmd.thrust_mps2, *cmd.omega_B, cmd.gimbal_rate])
+        u = np.array([cmd.thrust_m_s2, *cmd.omega_B, cmd.gimbal_rate])
         x = np.asarray(plant.F(x, u, target_motion_from_primitives(v_x, a_x, w_z))).ravel()
         v_x += control_dt_s * a_x
         xs.append(x.copy()); us.append(u); status.append(cmd.status)

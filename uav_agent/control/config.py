@@ -197,11 +197,11 @@ class MPCConfig(StrictModel):
         "lambda^2 (p_z - floor) >= 0 (soft): near the floor, or sinking towards it, the vertical "
         "thrust must hold at least g")
 
-    thrust_min_mps2: float | None = Field(
+    thrust_min_m_s2: float | None = Field(
         None, gt=0.0, description="hard lower thrust bound; None: g - accel_max of the vehicle "
         "(never less than 70 % of hover: no free fall)"
     )
-    thrust_max_mps2: float | None = Field(
+    thrust_max_m_s2: float | None = Field(
         None, gt=0.0, description="hard upper thrust bound; None: the airframe's thrust_to_weight * g"
     )
     fixed_gimbal_angle_deg: float = Field(0.0, description="camera angle when gimbal == 'fixed'")

@@ -234,7 +234,7 @@ class MPCController:
             "slack_max": sol.slack_max,
         }
         return Command(
-            thrust_mps2=float(u0[0]),
+            thrust_m_s2=float(u0[0]),
             omega_B=np.array(u0[1:4], dtype=float),
             gimbal_rate=gimbal_rate,
             status=sol.status,

@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.config import GRAVITY_MPS2
+from common.config import GRAVITY_M_S2
 from common.model import IX_Q, IX_THETA, IX_UI, IX_VI, NX
 from uav_agent.control.config import MPCConfig
 from uav_agent.control.qp_layout import SoftSpec
 
-U_HOVER = np.array([GRAVITY_MPS2, 0.0, 0.0, 0.0, 0.0])
+U_HOVER = np.array([GRAVITY_M_S2, 0.0, 0.0, 0.0, 0.0])
 IX_QW, IX_QX, IX_QY, IX_QZ = IX_Q.start, IX_Q.start + 1, IX_Q.start + 2, IX_Q.start + 3
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from common.config import GRAVITY_MPS2
+from common.config import GRAVITY_M_S2
 from common.mathutil import clamp
 from common.rotations import parent_z_in_child
 from uav_agent.control.limits import Bounds
@@ -24,7 +24,7 @@ def hover_command(q_N_B: np.ndarray, bounds: Bounds, level_gain: float) -> np.nd
     yaw rate), thrust g / cos(tilt) clipped to the thrust box, gimbal still. q_N_B (wxyz) not
     finite or zero: the level hover [g, 0, 0, 0, 0]. Zero body rates alone would hold the tilt the
     UAV had when the QP failed and fly it away sideways while sinking."""
-    u = np.array([GRAVITY_MPS2, 0.0, 0.0, 0.0, 0.0])
+    u = np.array([GRAVITY_M_S2, 0.0, 0.0, 0.0, 0.0])
     q = np.asarray(q_N_B, dtype=float)
     nq = float(np.linalg.norm(q)) if np.isfinite(q).all() else 0.0
     if nq < 1e-6:
@@ -34,7 +34,7 @@ def hover_command(q_N_B: np.ndarray, bounds: Bounds, level_gain: float) -> np.nd
     rate = bounds.rate_max
     u[1] = clamp(float(-level_gain * ez_B[1]), -rate, rate)
     u[2] = clamp(float(level_gain * ez_B[0]), -rate, rate)
-    u[0] = clamp(float(GRAVITY_MPS2 / max(ez_B[2], HOVER_MIN_COS_TILT)), bounds.thrust_min, bounds.thrust_max)
+    u[0] = clamp(float(GRAVITY_M_S2 / max(ez_B[2], HOVER_MIN_COS_TILT)), bounds.thrust_min, bounds.thrust_max)
     return u
 
 

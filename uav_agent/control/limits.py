@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from common.config import GRAVITY_MPS2, VehicleConfig
+from common.config import GRAVITY_M_S2, VehicleConfig
 from uav_agent.control.config import MPCConfig
 
 
@@ -39,17 +39,17 @@ class Bounds:
 
 
 def mpc_bounds(cfg: MPCConfig, vehicle: VehicleConfig) -> Bounds:
-    """Bounds of ``cfg``'s QP for ``vehicle``. Thrust: ``cfg.thrust_*_mps2`` or, by default,
+    """Bounds of ``cfg``'s QP for ``vehicle``. Thrust: ``cfg.thrust_*_m_s2`` or, by default,
     [g - accel_max, thrust_to_weight * g] (the airframe's limit above: holding height while
     tilted needs more than g + accel_max; the envelope rows keep the acceleration in bounds)."""
-    g = GRAVITY_MPS2
+    g = GRAVITY_M_S2
     quad = vehicle.quadrotor
-    t_min = cfg.thrust_min_mps2 if cfg.thrust_min_mps2 is not None else g - quad.accel_max_m_s2
-    t_max = cfg.thrust_max_mps2 if cfg.thrust_max_mps2 is not None else quad.thrust_max_mps2
+    t_min = cfg.thrust_min_m_s2 if cfg.thrust_min_m_s2 is not None else g - quad.accel_max_m_s2
+    t_max = cfg.thrust_max_m_s2 if cfg.thrust_max_m_s2 is not None else quad.thrust_max_m_s2
     if not 0.0 < t_min < g < t_max:
         raise ValueError(f"thrust bounds [{t_min}, {t_max}] m/s^2 must bracket hover {g}")
-    if t_max > quad.thrust_max_mps2 + 1e-9:
-        raise ValueError(f"thrust_max_mps2 {t_max} exceeds the airframe's {quad.thrust_max_mps2:.2f} m/s^2")
+    if t_max > quad.thrust_max_m_s2 + 1e-9:
+        raise ValueError(f"thrust_max_m_s2 {t_max} exceeds the airframe's {quad.thrust_max_m_s2:.2f} m/s^2")
     a_max = quad.accel_max_m_s2
     a_v = cfg.envelope_vertical_m_s2 if cfg.envelope_vertical_m_s2 is not None else a_max
     gim = vehicle.gimbal

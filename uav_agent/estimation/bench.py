@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from common.config import GRAVITY_MPS2, VehicleConfig, load_vehicle
+from common.config import GRAVITY_M_S2, VehicleConfig, load_vehicle
 from common.model import ActivePerceptionModel, ModelParams, target_in_camera_np
 from common.rotations import R_C_B, quat_from_yaw, quat_mul, quat_to_rot, so3_exp
 from uav_agent.estimation.config import EstimatorConfig, load_estimator_config
@@ -52,7 +52,7 @@ def _truth(params: ModelParams, n: int, dt: float) -> tuple[np.ndarray, np.ndarr
     level, so the UAV holds its place in W; in N it circles as the UGV turns)."""
     t = np.arange(n) * dt
     u = np.zeros((n, 5))
-    u[:, 0] = GRAVITY_MPS2  # level hover: the UAV stays put in W while N turns under it
+    u[:, 0] = GRAVITY_M_S2  # level hover: the UAV stays put in W while N turns under it
     u[:, 3] = 0.2 * np.cos(0.8 * t)  # yaw back and forth
     u[:, 4] = 0.05 * np.cos(0.7 * t)  # gimbal back and forth
     psi = np.zeros((n, 6))

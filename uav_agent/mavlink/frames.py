@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from common.config import GRAVITY_MPS2
+from common.config import GRAVITY_M_S2
 from common.rotations import quat_mul, quat_to_rot, rot_to_quat
 
 _S = math.sqrt(0.5)
@@ -134,25 +134,25 @@ def _wrap(a: float) -> float:
 # ------------------------------------------------------------------ thrust
 
 
-def thrust_to_normalized(thrust_mps2: float, hover_thrust_norm: float, g_mps2: float = GRAVITY_MPS2) -> float:
+def thrust_to_normalized(thrust_m_s2: float, hover_thrust_norm: float, g_m_s2: float = GRAVITY_M_S2) -> float:
     """Mass-normalized collective thrust T (m/s^2, along +z_B) -> PX4 normalized thrust in [0, 1]:
     ``MPC_THR_HOVER * T / g``, clipped. ``hover_thrust_norm`` in (0, 1]."""
     if not (0.0 < hover_thrust_norm <= 1.0):
         raise ValueError(f"hover thrust must be in (0, 1], got {hover_thrust_norm}")
-    t = hover_thrust_norm * float(thrust_mps2) / g_mps2
+    t = hover_thrust_norm * float(thrust_m_s2) / g_m_s2
     if not math.isfinite(t):
-        raise ValueError(f"non-finite thrust {thrust_mps2}")
+        raise ValueError(f"non-finite thrust {thrust_m_s2}")
     return min(1.0, max(0.0, t))
 
 
-def normalized_to_thrust(thrust_norm: float, hover_thrust_norm: float, g_mps2: float = GRAVITY_MPS2) -> float:
+def normalized_to_thrust(thrust_norm: float, hover_thrust_norm: float, g_m_s2: float = GRAVITY_M_S2) -> float:
     """PX4 normalized thrust (clipped to [0, 1]) -> mass-normalized thrust (m/s^2): ``t g / hover``."""
     if not (0.0 < hover_thrust_norm <= 1.0):
         raise ValueError(f"hover thrust must be in (0, 1], got {hover_thrust_norm}")
     t = float(thrust_norm)
     if not math.isfinite(t):
         raise ValueError(f"non-finite normalized thrust {thrust_norm}")
-    return min(1.0, max(0.0, t)) * g_mps2 / hover_thrust_norm
+    return min(1.0, max(0.0, t)) * g_m_s2 / hover_thrust_norm
 
 
 # ------------------------------------------------------------------ gimbal

@@ -21,7 +21,7 @@ The same thread sends our HEARTBEAT every ``heartbeat_period_s`` as an onboard c
 Health: the link is alive while the last autopilot heartbeat is younger than ``link_timeout_s``
 (3 s by default); ``health()`` gives its age and rate.
 
-Send: ``send_rates_thrust(thrust_mps2, omega_B)`` is SET_ATTITUDE_TARGET with body rates (FLU ->
+Send: ``send_rates_thrust(thrust_m_s2, omega_B)`` is SET_ATTITUDE_TARGET with body rates (FLU ->
 FRD) and PX4's normalized thrust ``MPC_THR_HOVER * T / g`` (clipped to [0, 1]; the hover thrust is
 read from the vehicle by ``read_vehicle_params``), attitude ignored: PX4's offboard rate control.
 ``command(...)`` sends a COMMAND_LONG and waits for its COMMAND_ACK with a deadline and retries
@@ -249,7 +249,7 @@ class FlightControllerLink(ABC):
     def health(self) -> LinkHealth: ...
 
     @abstractmethod
-    def send_rates_thrust(self, thrust_mps2: float, omega_B: np.ndarray) -> bool:
+    def send_rates_thrust(self, thrust_m_s2: float, omega_B: np.ndarray) -> bool:
         """Body-rate setpoint: mass-normalized thrust (m/s^2) and Omega_B (3,) rad/s in FLU."""
 
     @abstractmethod
@@ -692,7 +692,7 @@ class MavlinkLink(FlightControllerLink):
             raise LinkError(f"no autopilot heard on {self.spec.text} yet (call wait_heartbeat first)")
         return self.target_system
 
-    def send_rates_thrust(self, thrust_mps2: float, omega_B: np.ndarray) -> bool:
+    def send_rates_thrust(self, thrust_m_s2: float, omega_B: np.ndarray) -> bool:
         """SET_ATTITUDE_TARGET: body rates Omega_B (3,) rad/s in FLU (sent in FRD) and thrust T
         (m/s^2, mass-normalized along +z_B) as ``MPC_THR_HOVER * T / g`` clipped to [0, 1].
         Non-finite inputs are refused (False, counted ``setpoints_rejected``); LinkError without a
@@ -701,7 +701,7 @@ class MavlinkLink(FlightControllerLink):
             raise LinkError("no hover thrust: read MPC_THR_HOVER first (read_vehicle_params)")
         tsys = self._require_target()
         w = np.asarray(omega_B, dtype=float).reshape(3)
-        T = float(thrust_mps2)
+        T = float(thrust_m_s2)
         if not (math.isfinite(T) and np.all(np.isfinite(w))):
             self._count("setpoints_rejected", "non-finite setpoint refused")
             return False

@@ -12,8 +12,8 @@ height_constraint: true
 envelope_vertical_m_s2: null
 height_floor_m: 1.0
 height_barrier_rate: 1.5
-thrust_min_mps2: null
-thrust_max_mps2: null
+thrust_min_m_s2: null
+thrust_max_m_s2: null
 fixed_gimbal_angle_deg: 0.0
 yaw_reference: face_target
 yaw_reference_min_distance_m: 0.3
