@@ -170,6 +170,7 @@ class UAVAgent:
         fs = cfg.failsafe
         self.frame_gate = FrameGate(fs.frame_max_age_s)
         self.attitude_clock = SenderClock(fs.attitude_clock_window_s)
+        self.gimbal_clock = SenderClock(fs.attitude_clock_window_s)
         self.gimbal_tracker = GimbalTracker(fs.gimbal_window_s, fs.gimbal_lag_s, fs.gimbal_min_motion_rad,
                                             fs.gimbal_follow_ratio)
         self._att_rx: float | None = None  # receipt of the newest attitude
@@ -264,16 +265,24 @@ class UAVAgent:
         self.loop_ms.append(self.last_loop_ms)
 
     def _on_attitude(self, att) -> None:
-        """A new attitude into the pipeline: a late one (``SenderClock``) is stamped back by its
-        measured lateness, so the estimator fuses it at the time it describes."""
+        """A new attitude into the pipeline, stamped at the time it describes: its arrival minus its
+        lateness (``SenderClock`` on PX4's ``time_boot_ms``: the quickest recent delivery maps the
+        autopilot's clock onto ours). An arrival stamp would add the link's and this process's
+        latency to the attitude history that a tag pose, fused at its frame's capture time, is
+        compared with."""
         self._att_rx = att.stamp_s
-        delay = self.attitude_clock.update(att.stamp_s, 1e-3 * att.time_boot_ms)
-        self._att_delay_s = delay
-        stamp = att.stamp_s
-        if delay > self.cfg.failsafe.attitude_delay_s:
+        stamp = self.attitude_clock.stamp(att.stamp_s, 1e-3 * att.time_boot_ms)
+        self._att_delay_s = self.attitude_clock.delay_s
+        if self._att_delay_s > self.cfg.failsafe.attitude_delay_s:
             self.counts["attitude_late"] += 1
-            stamp -= delay
         self.pipeline.on_attitude(stamp, att.q_W_B, att.omega_B)
+
+    def _on_gimbal(self, gim) -> None:
+        """Gimbal feedback into the pipeline, stamped back by its lateness as the attitude is (a
+        feedback without the device's clock, e.g. a servo's commanded angle: at arrival)."""
+        stamp = gim.stamp_s if gim.time_boot_ms <= 0 else self.gimbal_clock.stamp(gim.stamp_s, 1e-3 * gim.time_boot_ms)
+        self.pipeline.on_gimbal(stamp, gim.gimbal_angle)
+        self.gimbal_tracker.feedback(stamp, gim.gimbal_angle)
 
     def _step(self) -> None:
         now = self.clock()
@@ -285,8 +294,7 @@ class UAVAgent:
         gim = self.link.gimbal.feedback() if self.link.gimbal is not None else None
         if gim is not None and gim.stamp_s > self._last_gim_stamp:
             self._last_gim_stamp = gim.stamp_s
-            p.on_gimbal(gim.stamp_s, gim.gimbal_angle)
-            self.gimbal_tracker.feedback(gim.stamp_s, gim.gimbal_angle)
+            self._on_gimbal(gim)
         cmd = p.step(now)
         obs = p.last_observation
         streaming = self.sequencer.streaming
@@ -499,6 +507,7 @@ class UAVAgent:
             c["overruns"] = self.loop.overruns
         c.update({f"frames_{k}": v for k, v in self.frame_gate.counts.items()})
         c["attitude_clock_resets"] = self.attitude_clock.resets
+        c["gimbal_clock_resets"] = self.gimbal_clock.resets
         c.update({f"pipeline_{k}": v for k, v in self.pipeline.counters.as_dict().items()})
         c.update({f"link_{k}": int(v) for k, v in self.link.counters().items()})
         c.update({f"camera_{k}": int(v) for k, v in self.camera.counters().items()})

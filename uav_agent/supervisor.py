@@ -201,6 +201,11 @@ class SenderClock:
         self.delay_s = max(0.0, off - q[0][1])
         return self.delay_s
 
+    def stamp(self, recv_s: float, sender_s: float) -> float:
+        """The time (receiver's clock, s) the message describes: its arrival minus its lateness
+        (``update``), i.e. the sender's stamp on our clock plus the quickest recent latency."""
+        return recv_s - self.update(recv_s, sender_s)
+
 
 class GimbalTracker:
     """Does the gimbal follow its rate commands? ``command(t, rate)`` records each command sent

@@ -125,6 +125,21 @@ def test_the_sender_clock_measures_lateness_from_the_quickest_recent_delivery():
     assert c.update(5000.0, 0.0) == 0.0 and c.resets == 1
 
 
+def test_the_sender_clock_stamps_a_message_at_the_time_it_describes():
+    """The agent fuses attitude and gimbal feedback at stamp(), not at their arrival: whatever the
+    latency of each message, its stamp is its send time on our clock plus the quickest latency."""
+    c = SenderClock(window_s=5.0)
+    rng = np.random.default_rng(1)
+    errs = []
+    for k in range(500):  # 100 Hz, latency 2-40 ms (a loaded receiver), clocks 1000 s apart
+        t = 0.01 * k
+        recv = 1000.0 + t + 0.002 + 0.038 * rng.random() ** 2
+        errs.append(c.stamp(recv, t) - (1000.0 + t))
+    errs = np.array(errs[100:])  # once the window holds a quick delivery
+    assert np.all(errs >= 0.0) and np.all(errs < 0.003), (errs.min(), errs.max())
+    assert np.mean(np.abs(errs)) < 0.5 * 0.038 / 3  # far below the mean latency (~15 ms)
+
+
 def run_gimbal(tracker, rate_of_t, moves: bool, seconds=1.0, tau=0.03, fb_latency=0.02):
     """A first-order servo fed the rate commands (or jammed), feedback at 50 Hz with latency."""
     angle = rate = 0.0
