@@ -31,7 +31,7 @@ import pytest
 from common.config import REPO_ROOT
 from uav_agent.fault_injection import FAULTS, parse_fault
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.flight, pytest.mark.timeout(240)]
 
 SCENARIO = "experiments/faults/scenario.yaml"
 FLIGHT_TIMEOUT_S = 200.0

@@ -74,6 +74,7 @@ def test_rss_of_this_process_and_of_none():
 
 @pytest.mark.slow
 @pytest.mark.integration
+@pytest.mark.flight
 @pytest.mark.timeout(180)
 def test_a_half_minute_soak_of_the_loopback_demo(tmp_path):
     r = subprocess.run([sys.executable, "-m", "experiments.cli", "soak", "--minutes", "0.5", "--out", str(tmp_path)],

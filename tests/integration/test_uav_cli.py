@@ -431,6 +431,7 @@ def ground_station(port: int):
 
 @pytest.mark.slow
 @pytest.mark.timeout(240)
+@pytest.mark.flight
 def test_a_cut_prestream_makes_the_vehicle_refuse_offboard_and_the_agent_lands(tmp_path):
     with RelayedFlight(tmp_path / "logs") as f:
         f.relay.drop.set()  # none of the agent's setpoints ever reaches the vehicle
@@ -452,6 +453,7 @@ def test_a_cut_prestream_makes_the_vehicle_refuse_offboard_and_the_agent_lands(t
 
 @pytest.mark.slow
 @pytest.mark.timeout(240)
+@pytest.mark.flight
 def test_a_stalled_stream_makes_the_vehicle_leave_offboard_and_the_agent_stops_and_lets_it_land(tmp_path):
     with RelayedFlight(tmp_path / "logs") as f:
         fl = f.flight
@@ -482,6 +484,7 @@ def test_a_stalled_stream_makes_the_vehicle_leave_offboard_and_the_agent_stops_a
 
 @pytest.mark.slow
 @pytest.mark.timeout(240)
+@pytest.mark.flight
 def test_no_arm_flies_only_once_a_person_armed_and_switched_to_offboard(tmp_path):
     with RelayedFlight(tmp_path / "logs", uav_args=["--no-arm"]) as f:
         fl = f.flight
