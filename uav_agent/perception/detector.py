@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from common.bundle import QUIET_CELLS, BundleConfig, bundle_corners_in_N, nested_parents, tag_corners_in_N
+from common.bundle import CELLS, QUIET_CELLS, BundleConfig, bundle_corners_in_N, nested_parents, tag_corners_in_N
 from common.camera import CameraCalibration
 from uav_agent.perception.edges import EdgeRefiner
 from uav_agent.perception.config import BundlePoseConfig, PerceptionConfig, TagDetectorConfig
@@ -69,16 +69,15 @@ def frame_problem(image, width_px: int | None = None, height_px: int | None = No
     return ""
 
 
+def _side_lengths_px(corners_px: np.ndarray) -> np.ndarray:
+    """The four side lengths (px) of a tag's (4, 2) corners."""
+    c = np.asarray(corners_px, float).reshape(4, 2)
+    return np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)
+
+
 def tag_side_px(corners_px: np.ndarray) -> float:
     """Mean side length (px) of a tag's (4, 2) corners."""
-    c = np.asarray(corners_px, float).reshape(4, 2)
-    return float(np.mean(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)))
-
-
-def _min_side_px(corners_px: np.ndarray) -> float:
-    """Shortest side (px) of a tag's (4, 2) corners."""
-    c = np.asarray(corners_px, float).reshape(4, 2)
-    return float(np.min(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)))
+    return float(np.mean(_side_lengths_px(corners_px)))
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
@@ -193,7 +192,7 @@ class BundleDetector:
                 continue
             centre = c.mean(axis=0)
             side = tag_side_px(c)
-            grow = 1.0 + 2.0 * QUIET_CELLS / 8.0 + 2.0 * dc.track_margin_tags + 2.0 * dc.track_margin_px / max(side, 1.0)
+            grow = 1.0 + 2.0 * QUIET_CELLS / CELLS + 2.0 * dc.track_margin_tags + 2.0 * dc.track_margin_px / max(side, 1.0)
             self._find_in_region(gray, i, c, centre + (c - centre) * grow, found, rescale=False)
         if not found:
             self.counters["track_lost"] += 1
@@ -236,7 +235,7 @@ class BundleDetector:
                 for i, cs in hits.items():
                     if len(cs) == 1:
                         c = cs[0]
-                        quiet = c.mean(axis=0) + (c - c.mean(axis=0)) * (1.0 + 2.0 * QUIET_CELLS / 8.0)
+                        quiet = c.mean(axis=0) + (c - c.mean(axis=0)) * (1.0 + 2.0 * QUIET_CELLS / CELLS)
                         self._find_in_region(gray, i, c, quiet, refound)
                 hits = {i: ([refound[i]] if i in refound else cs) for i, cs in hits.items()}
             if k > 0:
@@ -265,8 +264,8 @@ class BundleDetector:
         (``first_pass_win_size_px``), then, when it finds none, every window."""
         if self._aruco_first is not None:
             hits = self._detect(self._aruco_first[level], self._level_ids[level], image, scale)
-            min_side_px = 8.0 * self.cfg.detector.first_pass_min_cell_px
-            if hits and all(_min_side_px(c) >= min_side_px for cs in hits.values() for c in cs):
+            min_side_px = CELLS * self.cfg.detector.first_pass_min_cell_px
+            if hits and all(_side_lengths_px(c).min() >= min_side_px for cs in hits.values() for c in cs):
                 return hits
             self.counters["first_pass_missed" if not hits else "first_pass_small"] += 1
         return self._detect(self._aruco_levels[level], self._level_ids[level], image, scale)
