@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from common.config import ConfigError, StrictModel, load_config
 
@@ -87,12 +87,17 @@ class TagDetectorConfig(StrictModel):
                     "found by it: on smaller or steeply foreshortened tags one window gave corners the edge "
                     "fit accepted with a covariance 4x too small (60 deg tilt at 4-5 m, NEES 93)")
 
+    @field_validator("first_pass_win_size_px")
+    @classmethod
+    def _odd_window(cls, v: int | None) -> int | None:
+        if v is not None and v % 2 == 0:
+            raise ValueError(f"first_pass_win_size_px must be odd, got {v}")
+        return v
+
     @model_validator(mode="after")
     def _window_order(self) -> "TagDetectorConfig":
         if self.adaptive_thresh_win_size_max_px < self.adaptive_thresh_win_size_min_px:
             raise ValueError("adaptive_thresh_win_size_max_px < adaptive_thresh_win_size_min_px")
-        if self.first_pass_win_size_px is not None and self.first_pass_win_size_px % 2 == 0:
-            raise ValueError(f"first_pass_win_size_px must be odd, got {self.first_pass_win_size_px}")
         return self
 
 
