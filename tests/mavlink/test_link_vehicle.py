@@ -17,6 +17,8 @@ from uav_agent.mavlink.signing import create_key_file
 
 pytestmark = pytest.mark.integration
 
+REST_TICK_SPREAD = 3  # ticks from the median: |jitter| <= 2 unless a 5-sigma draw
+
 
 def angle_between(q1, q2) -> float:
     R = quat_to_rot(q1).T @ quat_to_rot(q2)
@@ -228,7 +230,11 @@ def test_ugv_waits_for_offboard_when_asked(mh):
             # the encoders publish from the start, but the UGV waits at rest (tick jitter only)
             before = sub.drain()
             assert len(before) > 5 and not node.ugv_started and node.ugv.release_t_s is None
-            assert max(abs(m.left_ticks - before[0].left_ticks) for m in before) <= 2
+            for side in ("left_ticks", "right_ticks"):
+                ticks = np.array([getattr(m, side) for m in before])
+                # at rest only the per-read jitter (sim.yaml: 0.5 tick sigma, not accumulating)
+                # moves a count; 0.3 s of the scenario's motion would be hundreds of ticks
+                assert np.abs(ticks - np.median(ticks)).max() <= REST_TICK_SPREAD, side
             for _ in range(20):
                 link.send_rates_thrust(9.81, np.zeros(3))
                 time.sleep(0.01)
