@@ -14,10 +14,17 @@ its exact sampling time and estimates can be matched to truth by stamp. The
 plant steps ``physics_dt_s`` (``SimConfig.rates``), the encoders are read every
 ``1 / ugv_motion_hz``. A ``RateLoop`` keeps the reads in real time (overruns are counted; if
 the process falls behind, simulated time slows rather than jumps, and stamps stay consistent).
+
+``state_at(stamp_s)`` is the UGV's truth at any wall-clock stamp, not only at a reading: a host
+that renders the UAV's camera between two readings (``sim.vehicle``) pairs the UAV of that
+instant with the UGV of the same instant, as the in-process closed loop does.
 """
 
 from __future__ import annotations
 
+import bisect
+import collections
+import copy
 import logging
 import math
 import threading
@@ -32,13 +39,15 @@ from common.topics import topic
 from common.transport import Transport
 from sim.config import SimConfig
 from sim.scenario import Scenario, initial_state, ugv_command_at
-from sim.ugv import UGVPlant, WheelEncoders
+from sim.ugv import UGVPlant, UGVState, WheelEncoders
 
 log = logging.getLogger(__name__)
 
 ROLE = "sim_ugv"
 MAX_CATCH_UP_S = 0.5  # after a longer stall the stamps are re-anchored instead of caught up
 DUE_EPS = 1e-3  # fraction of a period: a reading due within it counts as due now
+HISTORY_S = MAX_CATCH_UP_S  # plant states kept for ``state_at`` a little in the past (s)
+TIME_EPS_S = 1e-6  # s: wall-clock stamps (~1.8e9 s as doubles) resolve ~0.24 us
 
 
 class SimUGVNode:
@@ -78,6 +87,10 @@ class SimUGVNode:
         self.reanchored = 0
         self.loop: RateLoop | None = None
         self.release_t_s: float | None = 0.0  # simulated time the scenario's commands start at; None: held
+        # the plant's state after each substep (``state_at``): times ascending, on the substep grid
+        self._history: collections.deque[UGVState] = collections.deque(
+            [self.plant.state], maxlen=max(2, int(math.ceil(HISTORY_S / self.physics_dt_s)) + 1))
+        self.state_requests = collections.Counter({"predicted": 0, "past": 0, "too_old": 0})
 
     def hold(self) -> None:
         """Keep the UGV at rest (its encoders still publish) until ``release``."""
@@ -99,9 +112,7 @@ class SimUGVNode:
         if t0 is not None and self.t_sim_s - t0 >= self.scenario.duration_s - 1e-9:
             return False
         for _ in range(self.substeps):
-            t = self.plant.state.t_s
-            self.plant.set_command(*(ugv_command_at(self.schedule, t - t0) if t0 is not None else (0.0, 0.0)))
-            self.plant.step(self.physics_dt_s)
+            self._history.append(self._substep(self.plant, self.physics_dt_s))
         s = self.plant.state
         r = self.encoders.read(s, self.read_period_s)
         stamp = self.t0_wall_s + r.stamp_s
@@ -115,6 +126,37 @@ class SimUGVNode:
         )
         self.reads += 1
         return True
+
+    def _substep(self, plant: UGVPlant, dt_s: float) -> UGVState:
+        """Step ``plant`` by dt_s under the scenario's command at its time (at rest while held)."""
+        t0, t = self.release_t_s, plant.state.t_s
+        plant.set_command(*(ugv_command_at(self.schedule, t - t0) if t0 is not None else (0.0, 0.0)))
+        return plant.step(dt_s)
+
+    def state_at(self, stamp_s: float) -> UGVState:
+        """The UGV's truth at wall-clock ``stamp_s`` (s). After the plant's time: the plant stepped
+        on to it on a copy (deterministic under the schedule: the state it will reach; at most
+        ``HISTORY_S`` ahead); before: stepped on from the recorded substep before it (the oldest
+        state kept when earlier still). The plant itself does not move."""
+        t = stamp_s - self.t0_wall_s
+        base = self._history[-1]
+        if t < base.t_s - TIME_EPS_S:
+            self.state_requests["past"] += 1
+            i = bisect.bisect_right(self._history, t + TIME_EPS_S, key=lambda st: st.t_s) - 1
+            if i < 0:
+                self.state_requests["too_old"] += 1
+                return self._history[0]
+            base = self._history[i]
+        elif t > base.t_s + TIME_EPS_S:
+            self.state_requests["predicted"] += 1
+        t = min(t, base.t_s + HISTORY_S)
+        if t - base.t_s <= TIME_EPS_S:
+            return base
+        plant = copy.copy(self.plant)
+        plant.state = base
+        while t - plant.state.t_s > TIME_EPS_S:
+            self._substep(plant, min(self.physics_dt_s, t - plant.state.t_s))
+        return plant.state
 
     def wait_for_subscriber(self, timeout_s: float, stop: threading.Event | None = None) -> bool:
         """Hold simulated time at 0 until someone subscribes to the encoder ticks (at most

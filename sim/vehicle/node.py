@@ -141,10 +141,16 @@ class SimVehicleNode:
             return False
         return True
 
+    def world(self) -> WorldState:
+        """The vehicle now, with the UGV at the same wall-clock instant (``SimUGVNode.state_at``:
+        the UGV's plant moves in encoder periods, 20 ms, while frames are rendered between them)."""
+        v = self.vehicle
+        return v.world_state(self.ugv.state_at(v.t0_wall_s + v.t_s) if self.ugv is not None else None)
+
     def _emit_frame(self) -> None:
         if not self.frame_sinks:
             return
-        world = self.vehicle.world_state(self.ugv.plant.state if self.ugv is not None else None)
+        world = self.world()
         self.frames += 1
         for sink in list(self.frame_sinks):
             try:
@@ -167,6 +173,8 @@ class SimVehicleNode:
     def counters(self) -> dict[str, int | float]:
         out = {"steps": self.steps, "frames": self.frames, "reanchored": self.reanchored,
                "sink_errors": self.sink_errors}
+        if self.ugv is not None:
+            out.update({f"ugv_state_{k}": n for k, n in self.ugv.state_requests.items()})
         out.update({f"mavlink_{k}": n for k, n in self.endpoint.counters().items()})
         out.update({f"vehicle_{k}": n for k, n in self.vehicle.counters().items()})
         if self.loop is not None:
@@ -219,7 +227,7 @@ def attach_outputs(node: SimVehicleNode, vehicle: VehicleConfig, sim_cfg: SimCon
     def tick() -> None:
         if node.ugv is None:
             return
-        world = node.vehicle.world_state(node.ugv.plant.state)
+        world = node.world()
         if truth.due(world):
             truth.publish(world, node.vehicle.pop_setpoint_gap())
         if camera is not None:
