@@ -12,6 +12,8 @@ Each datagram is parsed on its own; a truncated frame left over is dropped and c
 Every accepted message carries its arrival time (``rx_wall_s``, wall clock, s): the kernel's
 receive timestamp (``SO_TIMESTAMPNS``) where the platform has it, so a vehicle loop that polls late
 still measures the stream as it arrived (the setpoint-gap record), else the time of the poll.
+Linux turns receive timestamps on lazily (deferred work after the socket asks), so the datagrams
+of the first moments after the endpoint opens may be stamped when they are read.
 """
 
 from __future__ import annotations

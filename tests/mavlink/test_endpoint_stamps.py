@@ -13,8 +13,8 @@ from uav_agent.mavlink._pymavlink import mavlink
 
 POLL_DELAY_S = 0.3  # the endpoint is read this long after the datagrams arrived
 SPACING_S = 0.02  # between the two datagrams
-MAX_CLOCK_STEP_S = 0.002  # wall minus monotonic moving more than this is a clock step, not drift
-MAX_TRIES = 3
+WARMUP_DELAY_S = 0.05  # a probe datagram is read this long after it was sent
+WARMUP_TIMEOUT_S = 5.0
 
 
 class _Sink:
@@ -32,22 +32,26 @@ def _heartbeat() -> bytes:
     return sink.buf
 
 
-def _wall_minus_monotonic_s() -> float:
-    return time.time() - time.monotonic()
+def _send(ep: MavlinkEndpoint, tx: socket.socket) -> float:
+    t_sent = time.time()
+    tx.sendto(_heartbeat(), ep.listen_addr)
+    return t_sent
 
 
-def _send_two_and_poll_late(ep: MavlinkEndpoint, tx: socket.socket):
-    """(send wall times, messages, poll wall time, wall-clock step over the exchange, s)."""
-    offset0 = _wall_minus_monotonic_s()
-    sent = []
-    for _ in range(2):
-        sent.append(time.time())
-        tx.sendto(_heartbeat(), ep.listen_addr)
-        time.sleep(SPACING_S)
-    time.sleep(POLL_DELAY_S)
-    polled = time.time()
-    msgs = ep.poll()
-    return sent, msgs, polled, abs(_wall_minus_monotonic_s() - offset0)
+def _wait_for_kernel_stamps(ep: MavlinkEndpoint, tx: socket.socket) -> bool:
+    """True once a probe datagram read WARMUP_DELAY_S after it was sent carries a stamp from
+    before that read. Linux enables receive timestamps lazily (a deferred work item after the
+    first socket asks); until it runs, the kernel stamps a datagram when it is read (measured in
+    CI under load: the stamp of a datagram read 0.3 s late was the read's time). Bounded."""
+    end = time.monotonic() + WARMUP_TIMEOUT_S
+    while time.monotonic() < end:
+        _send(ep, tx)
+        time.sleep(WARMUP_DELAY_S)
+        polled = time.time()
+        msgs = ep.poll()
+        if msgs and rx_wall_s(msgs[-1][0]) < polled - WARMUP_DELAY_S / 2:
+            return True
+    return False
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SO_TIMESTAMPNS is Linux's")
@@ -55,13 +59,14 @@ def test_messages_carry_their_kernel_arrival_time():
     ep = MavlinkEndpoint(EndpointConfig(listen_host="127.0.0.1", listen_port=0, send_to_port=9))
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        # The kernel stamps with the wall clock, which the host may step (NTP, a VM resuming):
-        # an exchange the wall clock stepped through says nothing, so it is made again (bounded).
-        for _ in range(MAX_TRIES):
-            sent, msgs, polled, step_s = _send_two_and_poll_late(ep, tx)
-            if step_s < MAX_CLOCK_STEP_S:
-                break
-        assert step_s < MAX_CLOCK_STEP_S, f"the wall clock stepped {step_s:.3f} s in every try"
+        assert _wait_for_kernel_stamps(ep, tx), f"no kernel receive stamp within {WARMUP_TIMEOUT_S} s"
+        sent = []
+        for _ in range(2):
+            sent.append(_send(ep, tx))
+            time.sleep(SPACING_S)
+        time.sleep(POLL_DELAY_S)
+        polled = time.time()
+        msgs = ep.poll()
         assert [m.get_type() for m, _ in msgs] == ["HEARTBEAT", "HEARTBEAT"]
         stamps = [rx_wall_s(m) for m, _ in msgs]
         for t_sent, t_rx in zip(sent, stamps):
