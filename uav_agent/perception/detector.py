@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from common.bundle import CELLS, QUIET_CELLS, BundleConfig, bundle_corners_in_N, nested_parents, tag_corners_in_N
+from common.bundle import CELLS, QUIET_CELLS, BundleConfig, nested_parents, tag_corners_in_N
 from common.camera import CameraCalibration
 from uav_agent.perception.edges import EdgeRefiner
 from uav_agent.perception.config import BundlePoseConfig, PerceptionConfig, TagDetectorConfig
@@ -69,10 +69,14 @@ def frame_problem(image, width_px: int | None = None, height_px: int | None = No
     return ""
 
 
+_PREVIOUS_CORNER = np.array([3, 0, 1, 2])  # corner k's neighbour k - 1 (TL TR BR BL, cyclic)
+
+
 def _side_lengths_px(corners_px: np.ndarray) -> np.ndarray:
     """The four side lengths (px) of a tag's (4, 2) corners."""
     c = np.asarray(corners_px, float).reshape(4, 2)
-    return np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)
+    d = c - c[_PREVIOUS_CORNER]
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
 
 
 def tag_side_px(corners_px: np.ndarray) -> float:
@@ -359,7 +363,7 @@ class BundleDetector:
         n = 4 * len(ids)
         if n < cfg.min_corners:
             return None, "too_few_corners"
-        obj = bundle_corners_in_N(self.bundle, ids)
+        obj = np.vstack([self._corners_N[i] for i in ids])
         img = np.vstack([tags[i] for i in ids])
         norm = self.calib.undistort_normalized(img)
         try:
