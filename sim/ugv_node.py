@@ -128,9 +128,11 @@ class SimUGVNode:
         return True
 
     def _substep(self, plant: UGVPlant, dt_s: float) -> UGVState:
-        """Step ``plant`` by dt_s under the scenario's command at its time (at rest while held)."""
+        """Step ``plant`` by dt_s under the scenario's command at its time (at rest while held and
+        before the release)."""
         t0, t = self.release_t_s, plant.state.t_s
-        plant.set_command(*(ugv_command_at(self.schedule, t - t0) if t0 is not None else (0.0, 0.0)))
+        released = t0 is not None and t >= t0 - TIME_EPS_S
+        plant.set_command(*(ugv_command_at(self.schedule, t - t0) if released else (0.0, 0.0)))
         return plant.step(dt_s)
 
     def state_at(self, stamp_s: float) -> UGVState:
