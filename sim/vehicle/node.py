@@ -227,9 +227,8 @@ def attach_outputs(node: SimVehicleNode, vehicle: VehicleConfig, sim_cfg: SimCon
     def tick() -> None:
         if node.ugv is None:
             return
-        world = node.world()
-        if truth.due(world):
-            truth.publish(world, node.vehicle.pop_setpoint_gap())
+        if truth.due(node.vehicle.t_s):  # the world (the UGV stepped to now) only when it is used
+            truth.publish(node.world(), node.vehicle.pop_setpoint_gap())
         if camera is not None:
             camera.flush()
 

@@ -89,8 +89,9 @@ class TruthPublisher:
         self._next_s = 0.0
         self.tele = sim_telemetry
 
-    def due(self, world) -> bool:
-        return world.ugv is not None and world.t_sim_s + 1e-9 >= self._next_s
+    def due(self, t_sim_s: float) -> bool:
+        """A truth message is due at simulated time t_sim_s (s)."""
+        return t_sim_s + 1e-9 >= self._next_s
 
     def publish(self, world, gap_max_s: float) -> None:
         self._next_s = max(self._next_s + self.period_s, world.t_sim_s)
