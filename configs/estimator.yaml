@@ -51,4 +51,6 @@ divergence:                   # when the filter resets itself and re-initialises
   max_position_sigma_m: 2.0   # ~3.5 s of dead reckoning: beyond it the estimate is of no use
   max_attitude_sigma_deg: 45.0
   max_consecutive_gated: 15   # 0.5 s of poses at 30 Hz all rejected: the filter, not the tags, is wrong
+  max_consecutive_pose_gated: 45  # 1.5 s of poses gated though their bearings fit: a wrong but self-consistent state
+  max_consecutive_gimbal_gated: 25  # 0.5 s of gimbal readings at 50 Hz: the state's angle, not the encoder, is wrong
   max_predict_gap_s: 1.0      # the control loop stalled: start over

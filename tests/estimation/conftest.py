@@ -129,13 +129,13 @@ class FeedLog:
 
 def feed(s, vehicle, params, cfg: EstimatorConfig | None = None, *, seed=0, t_end=None, latency=(0.03, 0.08),
          at_arrival=False, dropout=None, tags_until=None, outliers=(), measured_rates=True,
-         pose_hook=None, estimator=None, bad_inputs=(), world_yaw_rad=0.0) -> FeedLog:
+         pose_hook=None, gimbal_hook=None, estimator=None, bad_inputs=(), world_yaw_rad=0.0) -> FeedLog:
     """Play trial series s into an estimator (see the module docstring).
 
     latency: (lo, hi) s, uniform per frame; at_arrival: stamp poses with their arrival time (no
     latency compensation); dropout: (t0, t1) no frames captured; tags_until: no frames after;
     outliers: capture times whose pose is moved 1 m along x_N; pose_hook(t, pose) -> pose | None
-    may replace a pose; bad_inputs: cycle times whose predict gets NaN inputs; world_yaw_rad:
+    may replace a pose; gimbal_hook(t, angle) -> angle a gimbal reading; bad_inputs: cycle times whose predict gets NaN inputs; world_yaw_rad:
     the autopilot's world frame turned by this yaw (its yaw says nothing about N)."""
     cfg = cfg or load_estimator_config()
     est = estimator or RelativeStateEstimator(cfg, vehicle)
@@ -181,7 +181,8 @@ def feed(s, vehicle, params, cfg: EstimatorConfig | None = None, *, seed=0, t_en
         q_W_B = quat_mul(q_W_B, np.concatenate([[1.0], 0.5 * ATT_SIGMA_RAD * rng.standard_normal(3)]))
         omega = s["omega_B"][k] + RATE_SIGMA_RAD_S * rng.standard_normal(3)
         est.update_attitude(t, q_W_B / np.linalg.norm(q_W_B), omega if measured_rates else None)
-        est.update_gimbal(t, s["gimbal_angle"][k] + GIMBAL_SIGMA_RAD * rng.standard_normal())
+        angle = s["gimbal_angle"][k] + GIMBAL_SIGMA_RAD * rng.standard_normal()
+        est.update_gimbal(t, angle if gimbal_hook is None else gimbal_hook(t, angle))
         while fi < len(frames) and frames[fi][0] <= t + 1e-9:
             arrival, pose = frames[fi]
             fi += 1

@@ -65,6 +65,22 @@ def test_persistently_wrong_poses_reset_the_filter_which_reinitialises(feeder, h
     assert np.linalg.norm(log.x[-1, 0:3] - (log.truth_p[-1] + offset)) < 0.1
 
 
+def test_a_filter_started_on_a_wrong_gimbal_angle_resets_and_reinitialises(feeder, harness):
+    # the gimbal readings around the first poses are 15 deg off (as a feedback stamped at the
+    # wrong time while the gimbal slews): theta starts wrong, with the attitude made consistent
+    # with the pose, so the true readings after it never fit (the filter before this check kept
+    # theta 10-15 deg off for ~1.8 s). It must give up on its own, within ~25 readings.
+    log = feeder(seed=5, t_end=4.0,
+                 gimbal_hook=lambda t, a: a + (np.radians(15.0) if t < 0.15 else 0.0))
+    c = log.counters
+    assert c.resets >= 1 and "gimbal readings gated" in log.last_estimate.reset_reason
+    i_reset = log.status.index(EstimatorStatus.RESET)
+    assert log.t[i_reset] < 0.6
+    assert log.status[-1] is EstimatorStatus.NOMINAL
+    assert abs(log.x[-1, 12] - log.truth_theta[-1]) < np.radians(1.0)
+    assert np.linalg.norm(log.x[-1, 0:3] - log.truth_p[-1]) < 0.1
+
+
 def test_covariance_blow_up_resets_and_says_why(feeder):
     log = feeder(seed=3, t_end=12.0, tags_until=2.0)
     c = log.counters

@@ -101,6 +101,10 @@ class DivergenceConfig(StrictModel):
     max_position_sigma_m: float = _f(2.0, gt=0.0, le=1e3, description="largest per-axis sigma")
     max_attitude_sigma_deg: float = _f(45.0, gt=0.0, le=180.0, description="largest per-axis sigma")
     max_consecutive_gated: int = Field(15, ge=1, le=100000, description="tag poses gated in a row")
+    max_consecutive_pose_gated: int = Field(
+        45, ge=1, le=100000, description="tag poses gated in a row, their bearing fused or not")
+    max_consecutive_gimbal_gated: int = Field(
+        25, ge=1, le=100000, description="gimbal angle readings gated in a row")
     max_predict_gap_s: float = _f(1.0, gt=0.0, le=60.0, description="longer gap between predicts")
 
     @property

@@ -45,7 +45,8 @@ Stamps older than ``history_s`` are rejected (``too_old``); stamps ahead of the 
 to ``max_future_s``) wait for the predict that reaches them.
 
 Divergence: a non-finite state, a per-axis sigma above the ``divergence`` bounds, too many tag
-poses gated in a row, or a gap between predicts longer than ``max_predict_gap_s`` resets the
+poses gated in a row (fewer if not even their bearing fits), too many gimbal readings gated in a
+row, or a gap between predicts longer than ``max_predict_gap_s`` resets the
 filter (status RESET, ``counters.resets``, ``reset_reason``); the next valid tag pose
 re-initialises it. Initialisation: from the first valid tag pose and the gimbal angle at its
 capture, velocity unknown (``init`` priors), then every measurement after it.
@@ -163,7 +164,9 @@ class RelativeStateEstimator:
         self._counts: dict[str, int] = {f: 0 for f in EstimatorCounters.__dataclass_fields__}
         self._last_seen_s = -math.inf
         self._last_tag_ok = False
-        self._consecutive_gated = 0
+        self._consecutive_gated = 0  # tag poses neither accepted nor fused as a bearing
+        self._consecutive_pose_gated = 0  # tag poses not accepted (a bearing may have been fused)
+        self._consecutive_gimbal_gated = 0
         self._reset_reason = ""
         self._in_reset = False
         self._held: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -548,6 +551,8 @@ class RelativeStateEstimator:
             m.accepted = dx is not None
             name = "gimbal" if kind == "gimbal" else "attitude"
             self._counts[f"{name}_accepted" if m.accepted else f"{name}_gated"] += 1
+            if kind == "gimbal":
+                self._consecutive_gimbal_gated = 0 if m.accepted else self._consecutive_gimbal_gated + 1
             return dx
         dx = self._kalman(node, *self._residual(x, m), self.cfg.tag.gate_chi2)
         m.accepted = dx is not None
@@ -562,7 +567,7 @@ class RelativeStateEstimator:
             m.fallback = dx is not None
             if m.fallback:
                 self._counts["uv_fallback"] += 1
-        self._tag_seen(m, m.fallback)
+        self._tag_seen(m, m.fallback, pose_ok=False)
         return dx
 
     def _reapply(self, node: _Node, ms: list) -> None:
@@ -585,8 +590,10 @@ class RelativeStateEstimator:
         self._kalman(node, np.concatenate([p[0] for p in parts]), np.vstack([p[1] for p in parts]),
                      node.R_stack[1], None)
 
-    def _tag_seen(self, m: _Meas, ok: bool) -> None:
+    def _tag_seen(self, m: _Meas, ok: bool, pose_ok: bool = True) -> None:
+        """ok: the pose or its bearing was fused; pose_ok: the pose itself was."""
         self._last_tag_ok = ok
+        self._consecutive_pose_gated = 0 if pose_ok else self._consecutive_pose_gated + 1
         if ok:
             self._consecutive_gated = 0
             self._last_seen_s = max(self._last_seen_s, m.stamp_s)
@@ -659,6 +666,13 @@ class RelativeStateEstimator:
                           f"{dv.max_attitude_sigma_deg} deg")
         elif self._consecutive_gated >= dv.max_consecutive_gated:
             self._diverge(f"{self._consecutive_gated} tag poses gated in a row")
+        elif self._consecutive_pose_gated >= dv.max_consecutive_pose_gated:
+            # bearings that fit while every pose is rejected: a wrong but self-consistent state
+            # (e.g. initialised from a flipped pose), which the bearing alone can keep alive
+            self._diverge(f"{self._consecutive_pose_gated} tag poses gated in a row (their bearings fused)")
+        elif self._consecutive_gimbal_gated >= dv.max_consecutive_gimbal_gated:
+            # the encoder measures theta directly: if it never fits, the state's theta is wrong
+            self._diverge(f"{self._consecutive_gimbal_gated} gimbal readings gated in a row")
         else:
             self._in_reset = False
 
@@ -682,7 +696,7 @@ class RelativeStateEstimator:
         self._counts["resets"] += 1
         self._reset_reason = reason
         self._in_reset = True
-        self._consecutive_gated = 0
+        self._consecutive_gated = self._consecutive_pose_gated = self._consecutive_gimbal_gated = 0
         self._last_tag_ok = False
         self._pending = []
         for node in self._nodes:
