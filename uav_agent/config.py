@@ -91,6 +91,10 @@ class FailsafeConfig(StrictModel):
     target_lost_s: float = Field(1.0, gt=0.0, le=60.0)
     target_lost_failsafe_s: float = Field(8.0, gt=0.0, le=600.0)
     mpc_failure_failsafe_s: float = Field(1.0, gt=0.0, le=60.0)
+    mpc_fallback_steps: int = Field(
+        3, ge=1, le=10000,
+        description="MPC steps in a row on a fallback before the state is degraded (steps; a lone step "
+                    "that ran out of its time budget flies its shifted plan and is only counted)")
     no_state_failsafe_s: float = Field(2.0, gt=0.0, le=60.0)
     min_offboard_loss_timeout_s: float = Field(0.1, gt=0.0, le=10.0, description="COM_OF_LOSS_T accepted from")
     max_offboard_loss_timeout_s: float = Field(2.0, gt=0.0, le=60.0, description="... up to (s)")
@@ -104,12 +108,18 @@ class FailsafeConfig(StrictModel):
                                     description="attitude this much later than the quickest recent one: delayed (s)")
     attitude_clock_window_s: float = Field(5.0, gt=0.0, le=3600.0,
                                            description="window of the quickest attitude latency (s)")
-    gimbal_window_s: float = Field(0.15, gt=0.0, le=10.0, description="gimbal-tracking check window (s)")
+    gimbal_window_s: float = Field(0.1, gt=0.0, le=10.0, description="gimbal-tracking check window (s)")
     gimbal_lag_s: float = Field(0.04, ge=0.0, le=10.0, description="servo lag plus feedback latency (s)")
     gimbal_min_motion_rad: float = Field(0.01, gt=0.0, le=1.0,
                                          description="commanded motion in the window below which nothing is judged")
     gimbal_follow_ratio: float = Field(0.3, gt=0.0, lt=1.0,
                                        description="measured / commanded motion below this: gimbal stuck")
+    gimbal_probe_rate_rad_s: float = Field(
+        0.2, ge=0.0, le=5.0,
+        description="probing triangle wave added to a gimbal asked to hold still, so a jam shows (rad/s; 0: off)")
+    gimbal_probe_half_period_s: float = Field(0.1, gt=0.0, le=10.0, description="each half of the probe (s)")
+    gimbal_probe_after_s: float = Field(0.05, ge=0.0, le=60.0,
+                                        description="the controller asks too little motion this long: probe (s)")
     loop_stall_s: float = Field(0.1, gt=0.0, le=60.0, description="no control cycle this long: loop stalled (s)")
     reason_hold_s: float = Field(0.3, ge=0.0, le=60.0,
                                  description="a degraded reason stays this long after it last held (no flapping)")
@@ -120,6 +130,12 @@ class FailsafeConfig(StrictModel):
             raise ValueError("target_lost_failsafe_s must exceed target_lost_s")
         if self.max_offboard_loss_timeout_s < self.min_offboard_loss_timeout_s:
             raise ValueError("max_offboard_loss_timeout_s must be >= min_offboard_loss_timeout_s")
+        if self.gimbal_probe_rate_rad_s > 0.0 and (
+                self.gimbal_probe_half_period_s < self.gimbal_window_s
+                or self.gimbal_probe_rate_rad_s * self.gimbal_window_s < 1.5 * self.gimbal_min_motion_rad):
+            raise ValueError("gimbal probe too small to be judged: it needs gimbal_probe_half_period_s >= "
+                             "gimbal_window_s and gimbal_probe_rate_rad_s * gimbal_window_s >= "
+                             "1.5 * gimbal_min_motion_rad")
         return self
 
 

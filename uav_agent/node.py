@@ -171,11 +171,14 @@ class UAVAgent:
         self.frame_gate = FrameGate(fs.frame_max_age_s)
         self.attitude_clock = SenderClock(fs.attitude_clock_window_s)
         self.gimbal_clock = SenderClock(fs.attitude_clock_window_s)
-        self.gimbal_tracker = GimbalTracker(fs.gimbal_window_s, fs.gimbal_lag_s, fs.gimbal_min_motion_rad,
-                                            fs.gimbal_follow_ratio)
+        self.gimbal_tracker = GimbalTracker(
+            fs.gimbal_window_s, fs.gimbal_lag_s, fs.gimbal_min_motion_rad, fs.gimbal_follow_ratio,
+            probe_rate_rad_s=fs.gimbal_probe_rate_rad_s, probe_half_period_s=fs.gimbal_probe_half_period_s,
+            probe_after_s=fs.gimbal_probe_after_s)
         self._att_rx: float | None = None  # receipt of the newest attitude
         self._att_delay_s = 0.0
         self._gimbal_stuck = False
+        self._mpc_fallback_run = 0  # control cycles in a row whose command was an MPC fallback
         self.injector = injector
         self._cycle_started: float | None = None  # time.monotonic() at the start of the running cycle
         self._stalled_since: float | None = None
@@ -295,9 +298,11 @@ class UAVAgent:
         if gim is not None and gim.stamp_s > self._last_gim_stamp:
             self._last_gim_stamp = gim.stamp_s
             self._on_gimbal(gim)
-        cmd = p.step(now)
-        obs = p.last_observation
         streaming = self.sequencer.streaming
+        # while flying, a gimbal the controller asks to hold still is probed, so that a jam shows
+        probe = self.gimbal_tracker.probe(now) if streaming and self.link.gimbal is not None else 0.0
+        cmd = p.step(now, gimbal_rate_offset=probe)
+        obs = p.last_observation
         if not streaming:
             self._last_sp_mono = None  # a stream that starts again has no gap to report
         if obs is None:
@@ -306,6 +311,7 @@ class UAVAgent:
             self._no_state_since = None
         status = (p.last_raw_command.status if p.last_raw_command is not None else "ok")
         failing = status.startswith("fallback_hover") or status == "no_state"
+        self._mpc_fallback_run = self._mpc_fallback_run + 1 if status.startswith("fallback") else 0
         self._mpc_fail_since = (self._mpc_fail_since or now) if (failing and obs is not None) else None
         self._supervise(now, obs, status)
         if self.link.health().alive:  # nothing to command before the autopilot is heard
@@ -318,7 +324,7 @@ class UAVAgent:
                 if self.link.gimbal is not None:
                     rate = cmd.gimbal_rate if obs is not None else self._search_rate()
                     self.link.gimbal.set_rate(rate)
-                    self.gimbal_tracker.command(now, rate)
+                    self.gimbal_tracker.command(now, rate, probe if obs is not None else 0.0)
             except LinkError as err:  # a send that failed is counted; the loop carries on
                 self.counts["link_errors"] += 1
                 log.debug("link: %s", err)
@@ -366,7 +372,7 @@ class UAVAgent:
         else:
             self._gimbal_stuck = False
         inputs = SupervisorInputs(
-            ugv_age_s=since, time_since_seen_s=seen, mpc_status=status,
+            ugv_age_s=since, time_since_seen_s=seen, mpc_status=status, mpc_fallback_steps=self._mpc_fallback_run,
             mpc_failure_s=(now - self._mpc_fail_since) if self._mpc_fail_since is not None else 0.0,
             no_state_s=(now - self._no_state_since) if self._no_state_since is not None else 0.0,
             fc_link_alive=self.link.health().alive, flying=flying,
@@ -508,6 +514,7 @@ class UAVAgent:
         c.update({f"frames_{k}": v for k, v in self.frame_gate.counts.items()})
         c["attitude_clock_resets"] = self.attitude_clock.resets
         c["gimbal_clock_resets"] = self.gimbal_clock.resets
+        c["gimbal_probes"] = self.gimbal_tracker.probes
         c.update({f"pipeline_{k}": v for k, v in self.pipeline.counters.as_dict().items()})
         c.update({f"link_{k}": int(v) for k, v in self.link.counters().items()})
         c.update({f"camera_{k}": int(v) for k, v in self.camera.counters().items()})

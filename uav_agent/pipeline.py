@@ -27,7 +27,7 @@ import bisect
 import enum
 import threading
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -310,9 +310,11 @@ class UAVPipeline:
         return Observation(t_s=t_s, x_rel=np.asarray(est.x, dtype=float), target_visible=bool(est.target_visible),
                            ugv_history=history, time_since_seen_s=float(est.time_since_seen_s))
 
-    def step(self, t_s: float) -> Command:
+    def step(self, t_s: float, gimbal_rate_offset: float = 0.0) -> Command:
         """One control cycle at t_s: observation -> controller -> sanitizer. Without a relative
-        state yet (nothing seen) the command is a still hover."""
+        state yet (nothing seen) the command is a still hover. gimbal_rate_offset (rad/s) is
+        added to the controller's gimbal rate before the sanitizer (the node's gimbal probe), so
+        the estimator predicts with the rate actually sent."""
         with self._lock:
             self.counters.steps += 1
             obs = self.observe(t_s)
@@ -325,6 +327,8 @@ class UAVPipeline:
                 if obs.x_rel.shape != (NX,):
                     raise ValueError(f"relative state must have shape ({NX},), got {obs.x_rel.shape}")
                 cmd = self.controller.step(obs)
+                if gimbal_rate_offset:
+                    cmd = replace(cmd, gimbal_rate=cmd.gimbal_rate + float(gimbal_rate_offset))
                 theta = float(obs.x_rel[IX_THETA])
             self.last_raw_command = cmd
             res = sanitize(cmd, self.limits, theta)

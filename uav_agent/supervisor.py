@@ -13,7 +13,8 @@ monitor can tell which input failed without parsing the text.
   (``camera_frozen``) or arrive too old (``camera_stale``); no attitude from the autopilot for
   ``autopilot_stale_s`` (``autopilot_silent``); attitude arriving ``attitude_delay_s`` later than
   usual (``attitude_delayed``); the gimbal not following its commands (``gimbal_stuck``); the MPC
-  answering with its shifted previous plan or hover (``mpc_fallback``).
+  answering with its shifted previous plan or hover for ``mpc_fallback_steps`` steps in a row
+  (``mpc_fallback``; a lone step that ran out of its time budget is only counted).
 - failsafe: the flight-controller link lost (``fc_link_lost``, no heartbeat for the link's
   ``link_timeout_s``); the target unseen longer than ``target_lost_failsafe_s``
   (``target_lost``); the MPC in hover fallback longer than ``mpc_failure_failsafe_s``
@@ -22,7 +23,8 @@ monitor can tell which input failed without parsing the text.
   offboard-loss failsafe acts).
 
 Input monitors (pure, fed by the node): ``SenderClock`` (how late a stream arrives, from the
-sender's own clock) and ``GimbalTracker`` (commanded vs measured gimbal motion).
+sender's own clock) and ``GimbalTracker`` (commanded vs measured gimbal motion, and the probe
+that moves a gimbal the controller asks to hold still, so that a jam still shows).
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ class SupervisorInputs:
     attitude_age_s: float = 0.0
     attitude_delay_s: float = 0.0
     gimbal_stuck: bool = False
+    mpc_fallback_steps: int | None = None  # MPC steps in a row on a fallback (None: judge the status alone)
 
 
 @dataclass(frozen=True)
@@ -109,7 +112,8 @@ def assess(x: SupervisorInputs, cfg: FailsafeConfig) -> Assessment:
         degraded.append(("gimbal_stuck", "gimbal does not follow its commands"))
     if x.mpc_failure_s > cfg.mpc_failure_failsafe_s:
         failsafe.append(("mpc_failing", f"MPC failing {x.mpc_failure_s:.1f} s"))
-    elif x.mpc_status not in ("ok", "", "no_state"):
+    elif x.mpc_status not in ("ok", "", "no_state") and (
+            x.mpc_fallback_steps is None or x.mpc_fallback_steps >= cfg.mpc_fallback_steps):
         degraded.append(("mpc_fallback", f"MPC {x.mpc_status}"))
     if x.flying and x.no_state_s > cfg.no_state_failsafe_s:
         failsafe.append(("no_state", f"no relative state {x.no_state_s:.1f} s"))
@@ -215,25 +219,54 @@ class GimbalTracker:
     the measured angle hardly moved at all (its range in the window below half ``min_motion_rad``:
     a gimbal that lags or overshoots still moves; a jammed one does not).
     While the commands ask for little motion nothing is judged: the last verdict holds for
-    ``hold_s``, or ends as soon as the gimbal is seen to move by ``min_motion_rad``."""
+    ``hold_s``, or ends as soon as the gimbal is seen to move by ``min_motion_rad``.
+
+    A gimbal asked to hold still cannot be told from a jammed one, so the tracker can ask it to
+    move: ``probe(t)`` is a rate (rad/s) to add to the command, a triangle wave of
+    ±``probe_rate_rad_s`` with ``probe_half_period_s`` halves (an angle ripple of
+    probe_rate * half_period peak to peak), while the controller's own commands (``command``'s
+    rate less its ``probe``) have asked for less than ``min_motion_rad`` per window for longer
+    than ``probe_after_s``. Each half is long enough for the window to judge it."""
 
     def __init__(self, window_s: float, lag_s: float, min_motion_rad: float, ratio: float, hold_s: float = 1.0,
-                 span_s: float = 0.0):
+                 span_s: float = 0.0, probe_rate_rad_s: float = 0.0, probe_half_period_s: float = 0.1,
+                 probe_after_s: float = 0.05):
         self.window_s, self.lag_s = float(window_s), float(lag_s)
         self.min_motion_rad, self.ratio = float(min_motion_rad), float(ratio)
         self.span_s = max(float(span_s), window_s + lag_s + 0.1)
         self.hold_s = float(hold_s)
+        self.probe_rate_rad_s, self.probe_half_period_s = float(probe_rate_rad_s), float(probe_half_period_s)
+        self.probe_after_s = float(probe_after_s)
         self._judged_s = -math.inf
-        self._cmd: collections.deque[tuple[float, float]] = collections.deque()
+        self._own_moved_s = -math.inf  # last time the controller's own commands sufficed to judge
+        self._probe_t0: float | None = None  # start of the running probe
+        self.probes = 0  # probes started
+        self._cmd: collections.deque[tuple[float, float, float]] = collections.deque()  # (t, rate, own rate)
         self._t: list[float] = []
         self._a: list[float] = []
         self.verdict = False
 
-    def command(self, t_s: float, rate_rad_s: float) -> None:
-        if math.isfinite(rate_rad_s) and (not self._cmd or t_s > self._cmd[-1][0]):
-            self._cmd.append((t_s, float(rate_rad_s)))
+    def command(self, t_s: float, rate_rad_s: float, probe_rad_s: float = 0.0) -> None:
+        """A rate command sent at t_s (rad/s), of which probe_rad_s was ``probe``'s."""
+        if math.isfinite(rate_rad_s) and math.isfinite(probe_rad_s) and (not self._cmd or t_s > self._cmd[-1][0]):
+            self._cmd.append((t_s, float(rate_rad_s), float(rate_rad_s) - float(probe_rad_s)))
             while self._cmd and self._cmd[0][0] < t_s - self.span_s:
                 self._cmd.popleft()
+            if self._cmd[0][0] <= t_s - self.window_s and \
+                    abs(self._commanded(t_s - self.window_s, t_s, own=True)) >= self.min_motion_rad:
+                self._own_moved_s = t_s
+
+    def probe(self, t_s: float) -> float:
+        """The probing rate (rad/s) to add to the command sent at t_s: 0 unless the controller has
+        asked for too little motion to judge for longer than ``probe_after_s``."""
+        if self.probe_rate_rad_s <= 0.0 or not self._cmd or t_s - self._own_moved_s <= self.probe_after_s:
+            self._probe_t0 = None
+            return 0.0
+        if self._probe_t0 is None:
+            self._probe_t0 = t_s
+            self.probes += 1
+        half = int((t_s - self._probe_t0) / self.probe_half_period_s)
+        return self.probe_rate_rad_s if half % 2 == 0 else -self.probe_rate_rad_s
 
     def feedback(self, t_s: float, angle_rad: float) -> None:
         if math.isfinite(angle_rad) and (not self._t or t_s > self._t[-1]):
@@ -243,10 +276,11 @@ class GimbalTracker:
                 k = bisect.bisect_left(self._t, t_s - self.span_s)
                 del self._t[:k], self._a[:k]
 
-    def _commanded(self, t0: float, t1: float) -> float:
-        """Integral of the held rate commands over [t0, t1] (rad)."""
-        total, cmds = 0.0, list(self._cmd)
-        for i, (t, r) in enumerate(cmds):
+    def _commanded(self, t0: float, t1: float, own: bool = False) -> float:
+        """Integral of the held rate commands (own: less the probe) over [t0, t1] (rad)."""
+        total, cmds, j = 0.0, list(self._cmd), 2 if own else 1
+        for i, c in enumerate(cmds):
+            t, r = c[0], c[j]
             t_next = cmds[i + 1][0] if i + 1 < len(cmds) else t1
             a, b = max(t, t0), min(t_next, t1)
             if b > a:

@@ -55,6 +55,20 @@ def test_each_failing_input_is_a_degraded_reason_with_its_code(kw, code):
     assert assess(inputs(), CFG) == assess(inputs(), CFG) and assess(inputs(), CFG).mode is Mode.NOMINAL
 
 
+def test_a_lone_mpc_fallback_step_is_counted_not_a_degraded_state():
+    # a step that ran out of its time budget flies its shifted plan: the mode does not flap on it
+    n = CFG.mpc_fallback_steps
+    assert n >= 2
+    for status in ("fallback_shift", "fallback_hover"):
+        assert assess(inputs(mpc_status=status, mpc_fallback_steps=1), CFG).mode is Mode.NOMINAL
+        assert assess(inputs(mpc_status=status, mpc_fallback_steps=n - 1), CFG).mode is Mode.NOMINAL
+        a = assess(inputs(mpc_status=status, mpc_fallback_steps=n), CFG)
+        assert a.mode is Mode.DEGRADED and a.codes == ("mpc_fallback",)
+    # the hover fallback's own clock still ends in failsafe
+    a = assess(inputs(mpc_status="fallback_hover", mpc_fallback_steps=1, mpc_failure_s=1.5), CFG)
+    assert a.mode is Mode.FAILSAFE and a.codes == ("mpc_failing",)
+
+
 @pytest.mark.parametrize("kw, text", [
     ({"camera_age_s": 0.2}, "no camera frame for 0.20 s"),
     ({"camera_age_s": math.inf}, "no camera frame yet"),
@@ -140,16 +154,23 @@ def test_the_sender_clock_stamps_a_message_at_the_time_it_describes():
     assert np.mean(np.abs(errs)) < 0.5 * 0.038 / 3  # far below the mean latency (~15 ms)
 
 
-def run_gimbal(tracker, rate_of_t, moves: bool, seconds=1.0, tau=0.03, fb_latency=0.02):
-    """A first-order servo fed the rate commands (or jammed), feedback at 50 Hz with latency."""
+def run_gimbal(tracker, rate_of_t, moves, seconds=1.0, tau=0.03, fb_latency=0.02, probe=False):
+    """A first-order servo fed the rate commands (or jammed; moves may be a function of t),
+    feedback at 50 Hz with latency. rate_of_t(t) or, with probe, rate_of_t(t, angle) plus the
+    tracker's probe, as the node sends it."""
     angle = rate = 0.0
     verdicts = []
     hist = []
     for k in range(int(seconds / 0.01)):
         t = 0.01 * k
-        cmd = rate_of_t(t)
-        tracker.command(t, cmd)
-        if moves:
+        if probe:
+            p = tracker.probe(t)
+            cmd = rate_of_t(t, angle) + p
+            tracker.command(t, cmd, p)
+        else:
+            cmd = rate_of_t(t)
+            tracker.command(t, cmd)
+        if moves(t) if callable(moves) else moves:
             rate += (cmd - rate) * (1 - math.exp(-0.01 / tau))
             angle += rate * 0.01
         hist.append((t, angle))
@@ -162,8 +183,11 @@ def run_gimbal(tracker, rate_of_t, moves: bool, seconds=1.0, tau=0.03, fb_latenc
     return verdicts
 
 
-def tracker():
-    return GimbalTracker(CFG.gimbal_window_s, CFG.gimbal_lag_s, CFG.gimbal_min_motion_rad, CFG.gimbal_follow_ratio)
+def tracker(probe=False):
+    kw = dict(probe_rate_rad_s=CFG.gimbal_probe_rate_rad_s, probe_half_period_s=CFG.gimbal_probe_half_period_s,
+              probe_after_s=CFG.gimbal_probe_after_s) if probe else {}
+    return GimbalTracker(CFG.gimbal_window_s, CFG.gimbal_lag_s, CFG.gimbal_min_motion_rad, CFG.gimbal_follow_ratio,
+                         **kw)
 
 
 @pytest.mark.parametrize("rate", [lambda t: 0.2, lambda t: 0.4 * math.sin(6 * t), lambda t: 0.5 * (-1) ** int(4 * t)])
@@ -235,3 +259,31 @@ def test_the_loop_stall_blocks_the_cycle_once_and_logs_both_ends(tmp_path):
         inj.before_step(t, clock=lambda: 0.0)
     assert slept == [0.3]
     assert [e for e in (tmp_path / "ev.jsonl").read_text().splitlines() if "uav-loop-stall" in e].__len__() == 2
+
+
+HOLD = {"still": lambda t, a: 0.0, "holding its angle": lambda t, a: -5.0 * a}  # what the controller asks
+
+
+@pytest.mark.parametrize("own", HOLD.values(), ids=HOLD.keys())
+def test_a_gimbal_asked_to_hold_still_is_probed_and_a_jam_shows_within_250_ms(own):
+    assert CFG.gimbal_probe_rate_rad_s > 0.0
+    # healthy: the probe moves it (a ripple of ~0.02 rad) and it is never called stuck
+    tr = tracker(probe=True)
+    assert not any(run_gimbal(tr, own, moves=True, seconds=3.0, probe=True)) and tr.probes >= 1
+    # without the probe the same jam is never seen
+    assert not any(run_gimbal(tracker(), lambda t: own(t, 0.0), moves=lambda t: t < 1.0, seconds=3.0))
+    for t_jam in (1.0, 1.03, 1.07, 1.11, 1.16):  # wherever the jam falls in the probe's cycle
+        v = run_gimbal(tracker(probe=True), own, moves=lambda t: t < t_jam, seconds=3.0, probe=True)
+        assert not any(v[:int(t_jam / 0.01)])
+        first = v.index(True) * 0.01
+        assert first - t_jam <= 0.25, (t_jam, first)
+        assert all(v[v.index(True):])
+
+
+def test_no_probe_while_the_controller_moves_the_gimbal_enough_to_judge():
+    tr = tracker(probe=True)
+    for k in range(300):
+        t = 0.01 * k
+        assert tr.probe(t) == 0.0 or t < CFG.gimbal_window_s + CFG.gimbal_probe_after_s + 0.01
+        tr.command(t, 0.3 * math.copysign(1.0, math.sin(2.0 * t)))
+    assert tr.probe(3.0) == 0.0
