@@ -10,7 +10,19 @@
 # scored with the paper's loss RMSE + 5 mean_px/320 + fov + 50 fail:
 #   image 1e-4: median 15/5/14 px, RMSE 0.41/0.23/0.42 m
 #   image 3e-4: median 8.2/3.4/7.9 px, RMSE 0.39/0.22/0.37 m  (loss 0.59)
-#   image 1e-3: median 6.2/1.9/4.4 px, RMSE 0.42/0.22/0.40 m  (loss 0.57)  <- kept
+#   image 1e-3: median 6.2/1.9/4.4 px, RMSE 0.42/0.22/0.40 m  (loss 0.57)  <- kept until issue 11
+# Out-of-FOV trials (issue 11, third pass; compare seed 0, 30 trials, truth, ZOH, 120 s): with
+# image 1e-3 and the soft FOV rows at the image border COPA lost trials 8 and 15 (28/30, RMSE
+# 0.82 m). Each loss is the UAV passing nearly over the UGV while the UGV accelerates and turns:
+# the bearing then moves faster than a 1 rad/s yaw can follow, u_I runs to the border with every
+# body rate saturated, and the horizon's constant-velocity forecast does not see it coming.
+# One knob at a time fixed some and lost others:
+#   yaw_rate R 0.05: 15 kept, 8 lost      fov_l1 10: both lost      fov_margin_px 40 or 80: 8 lost
+#   image 2e-3 or 3e-3 alone: 8, 15 kept, 27 lost (29/30)   image 2e-3 + margin 80: 21 lost (29/30)
+#   image 3e-3 + fov_margin_px 80: 30/30, RMSE 0.88 m, median 2 px, UAV envelope windows over
+#     26.7 % (25.5 % before)  <- kept
+# fov_margin_px: the soft FOV rows bound |u_I|, |v_I| 80 px inside the border, a buffer for what
+# the forecast misses (the hard limit, the border itself, is what Out-of-FOV scores).
 # Hard and soft (issue 11; uav_agent/control/README.md has the rows):
 #   hard: dynamics, thrust in [g - 3, 2.5 g] m/s^2 (the airframe's thrust-to-weight: holding
 #         height while tilted needs more than the old cap g + 3), |body rates| <= 1 rad/s, gimbal
@@ -37,6 +49,7 @@ horizon: 20
 dt_s: 0.1
 gimbal: mpc
 image_cost: true
+fov_margin_px: 80.0
 fov_constraint: true
 depth_constraint: true
 Q:
@@ -44,7 +57,7 @@ Q:
   velocity: [1.0, 1.0, 2.0]
   tilt: 5.0
   yaw: 0.0
-  image: [1.0e-3, 1.0e-3]
+  image: [3.0e-3, 3.0e-3]
   gimbal_angle: 0.01
 R:
   thrust: 0.1

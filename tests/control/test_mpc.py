@@ -137,6 +137,17 @@ def test_soft_fov_constraint_active_when_hard_one_is_infeasible(copa, params):
     assert abs(sol.x[-1, IX_UI]) < copa.bounds.u_max < abs(sol.x[1, IX_UI])
 
 
+def test_the_fov_margin_moves_the_soft_image_bounds_inside_the_border(copa_cfg, vehicle):
+    from uav_agent.control.limits import mpc_bounds
+
+    cam = vehicle.camera
+    for margin in (0.0, 80.0):
+        b = mpc_bounds(copa_cfg.model_copy(update={"fov_margin_px": margin}), vehicle)
+        assert (b.u_max, b.v_max) == (cam.u_max_px - margin, cam.v_max_px - margin)
+    with pytest.raises(ValueError):
+        MPCConfig.model_validate({**copa_cfg.model_dump(), "fov_margin_px": -1.0})
+
+
 def _far_reference_plan(cfg, vehicle, params, x_ref_fn, v_ugv, iterations=6):
     s = MPCSolver(cfg, vehicle)
     H = s.H
@@ -233,7 +244,8 @@ def _fall_behind(cfg, vehicle, params, seconds=7.0):
 
 def test_height_floor_holds_when_falling_behind(load_untimed, vehicle, params):
     """Height has priority: the UAV gives up distance, not height (floor 1 m); the old limits
-    (thrust capped at g + 3 m/s^2, no height rows, no envelope) lose 1.7 m of the 1.3 m left."""
+    (thrust capped at g + 3 m/s^2, no height rows, no envelope) sink to ~0.57 m, 0.43 m under the
+    floor (with copa.yaml's weights; 1.7 m lost with the image weight 1e-3 it had before)."""
     cfg = load_untimed("copa")
     z_min, d_max, z_end = _fall_behind(cfg, vehicle, params)
     assert z_min >= cfg.height_floor_m - 0.05
@@ -242,7 +254,7 @@ def test_height_floor_holds_when_falling_behind(load_untimed, vehicle, params):
     old = cfg.model_copy(update={"height_constraint": False, "envelope_constraint": False,
                                  "thrust_max_m_s2": GRAVITY_M_S2 + vehicle.quadrotor.accel_max_m_s2})
     z_old, _, _ = _fall_behind(old, vehicle, params)
-    assert z_old < cfg.height_floor_m - 0.5
+    assert z_old < cfg.height_floor_m - 0.3
 
 
 def test_statuses_are_an_enum_with_the_string_values(copa, params):

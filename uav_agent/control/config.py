@@ -210,6 +210,9 @@ class MPCConfig(StrictModel):
         "pitch gimbal can then reach the target); 'none': yaw reference 0 in N")
     yaw_reference_min_distance_m: float = Field(
         0.3, gt=0.0, description="face_target: closer than this horizontally, the yaw is held")
+    fov_margin_px: float = Field(
+        0.0, ge=0.0, le=200.0, description="the soft FOV rows bound |u_I|, |v_I| this far inside the "
+        "image border (px): a buffer for what the horizon's target-motion forecast misses")
 
     Q: StateWeights = StateWeights()
     R: ControlWeights = ControlWeights()
