@@ -116,7 +116,7 @@ class FailsafeConfig(StrictModel):
                                        description="measured / commanded motion below this: gimbal stuck")
     gimbal_probe_rate_rad_s: float = Field(
         0.2, ge=0.0, le=5.0,
-        description="probing triangle wave added to a gimbal asked to hold still, so a jam shows (rad/s; 0: off)")
+        description="probing square wave of rate added to a gimbal asked to hold still, so a jam shows (rad/s; 0: off)")
     gimbal_probe_half_period_s: float = Field(0.1, gt=0.0, le=10.0, description="each half of the probe (s)")
     gimbal_probe_after_s: float = Field(0.05, ge=0.0, le=60.0,
                                         description="the controller asks too little motion this long: probe (s)")

@@ -222,9 +222,9 @@ class GimbalTracker:
     ``hold_s``, or ends as soon as the gimbal is seen to move by ``min_motion_rad``.
 
     A gimbal asked to hold still cannot be told from a jammed one, so the tracker can ask it to
-    move: ``probe(t)`` is a rate (rad/s) to add to the command, a triangle wave of
-    ±``probe_rate_rad_s`` with ``probe_half_period_s`` halves (an angle ripple of
-    probe_rate * half_period peak to peak), while the controller's own commands (``command``'s
+    move: ``probe(t)`` is a rate (rad/s) to add to the command, a square wave of
+    ±``probe_rate_rad_s`` with ``probe_half_period_s`` halves (so the angle ripples in a triangle
+    of probe_rate * half_period peak to peak), while the controller's own commands (``command``'s
     rate less its ``probe``) have asked for less than ``min_motion_rad`` per window for longer
     than ``probe_after_s``. Each half is long enough for the window to judge it."""
 
