@@ -67,6 +67,9 @@ PHASE_TIMEOUT_S = 30.0
 STALL_S = 2.5  # > COM_OF_LOSS_T (1 s, configs/mavlink.yaml) + the vehicle's loop latency
 SCENARIO = "scenarios/parked.yaml"
 SET_ATTITUDE_TARGET = 82  # MAVLink message id
+STREAM_WINDOW_S = 1.5
+STREAM_MIN_HZ = 10.0  # 5x PX4's minimum offboard setpoint rate (2 Hz)
+STREAM_MAX_GAP_S = 0.5  # half of COM_OF_LOSS_T (1 s, configs/mavlink.yaml)
 
 
 # ---------------------------------------------------------------------------------------------- bad input
@@ -353,6 +356,12 @@ class SetpointRelay:
         with self.lock:
             return sum(1 for t in self.passed if t >= t0)
 
+    def largest_gap_since(self, t0: float, t1: float) -> float:
+        """The longest time (s) in [t0, t1] with no setpoint passed, the window's ends included."""
+        with self.lock:
+            ts = [t0] + [t for t in self.passed if t0 <= t <= t1] + [t1]
+        return max(b - a for a, b in zip(ts, ts[1:]))
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
@@ -499,9 +508,14 @@ def test_no_arm_flies_only_once_a_person_armed_and_switched_to_offboard(tmp_path
             assert not r.accepted and r.name == "TEMPORARILY_REJECTED", (r, f.why())
             assert gcs.takeoff(2.0).accepted, f.why()
             assert wait_until(lambda: fl.phase() == "wait_pilot", PHASE_TIMEOUT_S), f.why()  # bundle seen
+            assert wait_until(lambda: f.relay.passed, 5.0), f.why()  # its first relative state: it streams
             t0 = time.monotonic()
-            time.sleep(1.5)
-            assert f.relay.passed_since(t0) >= 50, f.why()  # streaming at ~100 Hz (>= 33 Hz here)
+            time.sleep(STREAM_WINDOW_S)
+            # a stream PX4 takes (> 2 Hz, no gap near COM_OF_LOSS_T); its rate is the benchmark's
+            # (`copa demo`'s largest gap): on a loaded 2-core machine the first cycles after the
+            # first tag pose, estimator replay and cold QPs beside the simulator, ran at ~25 Hz
+            assert f.relay.passed_since(t0) >= STREAM_MIN_HZ * STREAM_WINDOW_S, f.why()
+            assert f.relay.largest_gap_since(t0, time.monotonic()) < STREAM_MAX_GAP_S, f.why()
             assert f.truth().mode == "AUTO.LOITER", f.why()  # still the pilot's mode
             assert gcs.set_mode(px4.OFFBOARD).accepted, f.why()
             assert wait_until(lambda: fl.phase() == "follow", 5.0), f.why()
