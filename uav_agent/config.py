@@ -55,6 +55,9 @@ class ControlConfig(StrictModel):
     step_budget_ms: float | None = Field(
         6.0, gt=0.0, le=1000.0, description="wall-clock budget of one MPC step (ms; OSQP's time limit is what is "
         "left after the linearization): a step never overruns the control period; None: iterations only")
+    cold_step_budget_ms: float | None = Field(
+        30.0, gt=0.0, le=1000.0, description="wall-clock budget of a cold-start MPC step (ms: the first state "
+        "and after a hover fallback; it may make one cycle late); None: step_budget_ms")
 
 
 class FlightConfig(StrictModel):

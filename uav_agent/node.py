@@ -300,7 +300,9 @@ class UAVAgent:
             self._on_gimbal(gim)
         streaming = self.sequencer.streaming
         # while flying, a gimbal the controller asks to hold still is probed, so that a jam shows
-        probe = self.gimbal_tracker.probe(now) if streaming and self.link.gimbal is not None else 0.0
+        # (not while searching without a state: the search rate is sent then, and no probe)
+        probing = streaming and self.link.gimbal is not None and self._has_state()
+        probe = self.gimbal_tracker.probe(now) if probing else 0.0
         cmd = p.step(now, gimbal_rate_offset=probe)
         obs = p.last_observation
         if not streaming:
@@ -599,7 +601,8 @@ def build_agent(cfg: UAVAgentConfig, transport: Transport, link=None, clock=time
                         f"({vehicle.camera.width_px}, {vehicle.camera.height_px})", ExitStatus.CONFIG_ERROR)
     mpc_cfg = load_mpc_config(cfg.path(cfg.control.mpc_config, "control.mpc_config")
                               if cfg.control.mpc_config else cfg.control.method)
-    mpc_cfg = with_overrides(mpc_cfg, "control.step_budget_ms", step_budget_ms=cfg.control.step_budget_ms)
+    mpc_cfg = with_overrides(mpc_cfg, "control", step_budget_ms=cfg.control.step_budget_ms,
+                             cold_step_budget_ms=cfg.control.cold_step_budget_ms)
     reference = ReferenceClock(_build_reference(cfg.control.reference))
     predictor = cfg.predictor.build(mpc_cfg.horizon, mpc_cfg.dt_s)
     controller = make_controller(cfg.control.method, reference, vehicle, predictor=predictor, cfg=mpc_cfg)

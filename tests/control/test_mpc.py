@@ -1,6 +1,7 @@
 """The RTI MPC: hard and soft constraints, the envelope, the height floor, the time limit, statuses,
 warm start, fallbacks, fixed sparsity, QP assembly."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -292,6 +293,50 @@ def test_time_limit_stops_osqp_and_the_step_falls_back(copa_cfg, vehicle, params
     assert sol.iterations < cfg.cold_max_iter
     assert sol.status == STATUS_FALLBACK_HOVER  # no plan yet: hover
     assert np.all(np.isfinite(sol.u))
+
+
+def test_a_cold_start_has_its_own_budget(copa_cfg, vehicle, params):
+    """The first state (or one after a hover) is solved within cold_step_budget_ms, the steps after
+    it within step_budget_ms: a budget no cold start fits never gives a plan otherwise."""
+    x0 = consistent_image_state(np.array([1.5, -1.0, 2.5, 1.0, 0, 0, 1, 0, 0, 0, 0, 0, 0.3]), params)
+    tight = copa_cfg.model_copy(update={"step_budget_ms": 0.02, "cold_resume_steps": 0})
+    for cold_budget_ms, first in ((None, STATUS_FALLBACK_HOVER), (1000.0, STATUS_OK)):
+        s = MPCSolver(tight.model_copy(update={"cold_step_budget_ms": cold_budget_ms}), vehicle)
+        H = s.H
+        sol = s.solve(x0, hover_ref(H), np.zeros((H, 6)))
+        assert sol.status == first, (cold_budget_ms, sol.osqp_status)
+        assert 1e3 * s.qp.time_limit_s <= (cold_budget_ms or tight.step_budget_ms)
+    sol = s.solve(x0, hover_ref(H), np.zeros((H, 6)), elapsed_s=0.01)  # warm: the tight budget again
+    assert sol.osqp_status == "run time limit reached" and sol.status == STATUS_FALLBACK_SHIFT
+    assert 1e3 * s.qp.time_limit_s <= tight.step_budget_ms
+
+
+def test_a_cold_start_stopped_by_the_time_limit_is_continued_by_the_next(copa_cfg, vehicle, params):
+    """A cold start whose QP the time limit stopped falls back to a hover, and the next step's cold
+    start goes on from OSQP's iterate rather than from scratch (here the stop is simulated on a
+    finished QP, so that iteration counts, not the machine's speed, show it)."""
+    from uav_agent.control.osqp_qp import TIME_LIMITED
+
+    x0 = consistent_image_state(np.array([1.5, -1.0, 2.5, 1.0, 0, 0, 1, 0, 0, 0, 0, 0, 0.3]), params)
+    iterations = {}
+    for resume_steps in (0, 5):
+        s = MPCSolver(copa_cfg.model_copy(update={"cold_resume_steps": resume_steps, "init_iterations": 1}), vehicle)
+        H = s.H
+        stop_next = [True]
+
+        def stopped(r):
+            if stop_next[0]:
+                stop_next[0] = False
+                return dataclasses.replace(r, status=TIME_LIMITED, status_text="run time limit reached")
+            return r
+
+        s.qp.set_result_filter(stopped)
+        sol = s.solve(x0, hover_ref(H), np.zeros((H, 6)))
+        assert sol.status == STATUS_FALLBACK_HOVER  # an unfinished iterate is never flown
+        sol = s.solve(x0, hover_ref(H), np.zeros((H, 6)), elapsed_s=0.01)
+        assert sol.status == STATUS_OK
+        iterations[resume_steps] = sol.iterations
+    assert iterations[5] <= iterations[0] / 4, iterations  # from the iterate: a few checks; from scratch: ~200
 
 
 def test_warm_start_reduces_osqp_iterations(load_untimed, vehicle):

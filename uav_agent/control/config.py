@@ -227,12 +227,21 @@ class MPCConfig(StrictModel):
         "limit is what is left of it after the linearization, so a step never overruns the control "
         "period (the UAV agent sets 6 ms of its 10 ms: control.step_budget_ms in configs/uav.yaml). "
         "None: no time limit, only max_iter (the simulator's trials: deterministic whatever the load)")
+    cold_step_budget_ms: float | None = Field(
+        None, gt=0.0, le=1000.0, description="wall-clock budget of a cold-start step (ms; the first state, "
+        "or after a hover fallback: a few SQP iterations from scratch, ~3 ms idle here for its first QP, "
+        "5-10x that on a loaded machine): one late cycle instead of a hover that repeats itself "
+        "(the UAV agent sets 30 ms: control.cold_step_budget_ms). None: step_budget_ms")
     ugv_speed_extrapolation_s: float = Field(
         0.1, ge=0.0, description="UGV speed for the envelope rows: the latest v_x carried forward by "
         "a_x * age, age capped at this (s; as the predictors do)")
 
     init_iterations: int = Field(3, ge=1, description="SQP iterations on a cold start")
     cold_max_iter: int = Field(4000, ge=1, description="osqp max_iter on a cold start")
+    cold_resume_steps: int = Field(
+        50, ge=0, description="consecutive steps whose cold start, stopped by the time limit, continues "
+        "the previous one's OSQP iterate instead of starting over (the cold QP barely changes in a step; "
+        "without it a machine on which no cold start fits step_budget_ms never solves); 0: start over")
     max_shift_fallbacks: int = Field(
         5, ge=0, description="consecutive QP failures answered by the shifted plan before hover"
     )

@@ -25,7 +25,10 @@ warm-starts OSQP with the previous primal/dual solution shifted by the elapsed t
 stages, linear interpolation). OSQP's time limit is what is left of ``step_budget_ms`` after the
 linearization, so a step never overruns the control period. A cold start (first call, after reset
 or hover fallback) starts from x0 held with hover controls and runs ``init_iterations`` SQP
-iterations (loose tolerances first) within the same budget.
+iterations (loose tolerances first) within ``cold_step_budget_ms`` (one late cycle rather than a
+hover that repeats itself); a cold start whose first QP the time limit stopped still falls back, and the next step's cold start continues OSQP from that iterate
+(``cold_resume_steps`` in a row), so that cold starts that never fit the budget alone (a loaded
+machine: ~12 ms here idle against the agent's 6 ms) still converge over a few steps.
 
 Robustness on the real plant: x0's quaternion is put in the warm start's hemisphere (q and -q
 are one attitude, the linearization is not sign-invariant; a measured relative yaw near 180 deg
@@ -52,7 +55,7 @@ from uav_agent.control.codegen import IW_VX, IW_XC, Linearization, get_lineariza
 from uav_agent.control.config import MPCConfig
 from uav_agent.control.cost import U_HOVER, cost_weights, linear_term_factors
 from uav_agent.control.limits import Bounds, mpc_bounds
-from uav_agent.control.osqp_qp import ACCEPTED, OSQP_INFTY, STOPPED_EARLY, OSQPQP
+from uav_agent.control.osqp_qp import ACCEPTED, OSQP_INFTY, STOPPED_EARLY, TIME_LIMITED, OSQPQP
 from uav_agent.control.qp_layout import build_layout, soft_specs
 from uav_agent.control.scaling import unit_scaling
 from uav_agent.control.status import MPCStatus
@@ -190,6 +193,7 @@ class MPCSolver:
         """Forget the previous solution (next call is a cold start)."""
         self._z_prev: np.ndarray | None = None
         self._y_prev: np.ndarray | None = None
+        self._cold_resume: tuple[np.ndarray, np.ndarray, int] | None = None  # (x_s, y_s, steps)
         self.fallback.reset()
 
     def set_weights(self, cfg: MPCConfig) -> None:
@@ -265,10 +269,14 @@ class MPCSolver:
         ok = bool(np.isfinite(x0).all() and np.isfinite(x_ref).all() and np.isfinite(psi).all()
                   and np.isfinite(v_ugv).all())
         cold = self._z_prev is None
+        resume = None  # OSQP's scaled iterates of the previous cold start, stopped by the time limit
         if cold:
             z_ws = self.initial_guess(x0)
             y_ws = np.zeros(self.m)
             n_iter = self.cfg.init_iterations
+            if self._cold_resume is not None and self._cold_resume[2] < self.cfg.cold_resume_steps:
+                resume = self._cold_resume
+            self._cold_resume = None
         else:
             shift = self._shift_stages(elapsed_s)
             z_ws = self._shifted(self._z_prev, 0, shift)
@@ -285,7 +293,10 @@ class MPCSolver:
         z_ws[self.oX:self.oX + NX] = x0
         self._qs[self.oX:self.oU] = self._q_x_fac * x_ref.ravel()
 
-        budget_s = math.inf if self.cfg.step_budget_ms is None else 1e-3 * self.cfg.step_budget_ms
+        budget_ms = self.cfg.step_budget_ms
+        if cold and self.cfg.cold_step_budget_ms is not None and budget_ms is not None:
+            budget_ms = self.cfg.cold_step_budget_ms
+        budget_s = math.inf if budget_ms is None else 1e-3 * budget_ms
         so = self.cfg.osqp
         t_lin = time.perf_counter() - t0
         t_qp = t_ext = 0.0
@@ -310,7 +321,10 @@ class MPCSolver:
             if math.isfinite(budget_s):
                 self.qp.set_time_limit(budget_s - (tb - t0))
             self.qp.update(self._qs, self._l_s, self._u_s, self._Axs)
-            res = self.qp.solve(z_ws / self._D, y_ws * self._y_to_s)
+            if it == 0 and resume is not None:
+                res = self.qp.solve(resume[0], resume[1])  # ADMM goes on where the last step stopped
+            else:
+                res = self.qp.solve(z_ws / self._D, y_ws * self._y_to_s)
             iters += res.iterations
             osqp_status = res.status_text
             tc = time.perf_counter()
@@ -328,6 +342,12 @@ class MPCSolver:
             if not good:
                 if z is None:
                     ok = False
+                    if (cold and res.status == TIME_LIMITED
+                            and np.isfinite(res.x).all() and np.isfinite(res.y).all()):
+                        # the same cold QP (x0 held, hover controls) barely changes in a step:
+                        # the next one continues this iterate instead of starting over, so a
+                        # loaded machine, on which no cold start fits the budget, still converges
+                        self._cold_resume = (res.x.copy(), res.y.copy(), 1 if resume is None else resume[2] + 1)
                 break
             z, y = z_new, y_new
             z_ws, y_ws = z, y

@@ -19,6 +19,7 @@ from uav_agent.control.config import OSQPSettings
 
 ACCEPTED = frozenset({SolverStatus.OSQP_SOLVED, SolverStatus.OSQP_SOLVED_INACCURATE})
 STOPPED_EARLY = frozenset({SolverStatus.OSQP_MAX_ITER_REACHED, SolverStatus.OSQP_TIME_LIMIT_REACHED})
+TIME_LIMITED = SolverStatus.OSQP_TIME_LIMIT_REACHED
 MIN_TIME_LIMIT_S = 1e-5  # OSQP treats time_limit 0 as "no limit"
 OSQP_INFTY = float(osqp.OSQP().constant("OSQP_INFTY"))  # OSQP's "no bound"
 
