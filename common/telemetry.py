@@ -107,10 +107,11 @@ UAV_SERIES_ATTITUDE = "uav/series/attitude"  # gimbal_angle_deg, body_pitch_deg
 UAV_SERIES_A_X = "uav/series/target_motion/a_x"  # measured, forecast_first, forecast_1s (m/s^2)
 UAV_SERIES_OMEGA_Z = "uav/series/target_motion/omega_z"  # measured, forecast_first, forecast_1s (rad/s)
 UAV_SERIES_MPC_TIME = "uav/series/mpc/solve_ms"
-UAV_SERIES_MPC_QP = "uav/series/mpc/qp"  # iterations, ok (1 solved / 0 not)
+UAV_SERIES_MPC_QP = "uav/series/mpc/qp"  # iterations
 UAV_SERIES_ESTIMATOR = "uav/series/estimator"  # pos_std_m/{x,y,z}, att_std_deg/{roll,pitch,yaw}
 UAV_SERIES_LINK = "uav/series/link_age_s"  # <input name>: age of its newest sample (s)
 UAV_MODE = "uav/mode"  # StateChange: nominal / degraded / failsafe (and others)
+UAV_MPC_STATUS = "uav/mpc_status"  # StateChange: the controller's status, ok / fallback_shift / fallback_hover
 UAV_LOG = "uav/log"  # TextLog
 UGV = "ugv"
 SIM = "sim"
@@ -571,10 +572,10 @@ def build_blueprint(ugv_ids: Sequence[str] = (DEFAULT_UGV_ID,), window_s: float 
 
     Top row: the camera image with the tags, the image centre and the target; the 3-D scene in
     N (UAV, camera frustum, reference, MPC plan, UGV forecast, true pose); the truth in W (the
-    eye follows the UGV) above the mode lane and the text log. Below, a 5x2 grid of time
+    eye follows the UGV) above the lanes of the UAV's mode and the MPC's status, and the text log. Below, a 5x2 grid of time
     series over the last ``window_s`` seconds: image plane, gimbal / body pitch, a_x, omega_z,
-    UGV odometry; MPC step time, OSQP iterations / solved, estimator position and attitude
-    std, link ages.
+    UGV odometry; MPC step time, OSQP iterations, estimator position and attitude std, the ages
+    of the inputs the control loop uses (camera detection, UGV motion, autopilot attitude).
     """
     import rerun.blueprint as rrb
 
@@ -596,7 +597,7 @@ def build_blueprint(ugv_ids: Sequence[str] = (DEFAULT_UGV_ID,), window_s: float 
         plot("UGV ω_z (rad/s): measured, forecast", [f"{UAV_SERIES_OMEGA_Z}/**", f"{SIM_SERIES_UGV}/omega_z_rad_s"]),
         plot("UGV wheels, v_x (m/s)", odometry + [f"{SIM_SERIES_UGV}/v_x_m_s"]),
         plot("MPC step (ms)", [UAV_SERIES_MPC_TIME]),
-        plot("OSQP iterations, solved (1/0)", [f"{UAV_SERIES_MPC_QP}/**"]),
+        plot("OSQP iterations", [f"{UAV_SERIES_MPC_QP}/**"]),
         plot("estimator σ position (m)", [f"{UAV_SERIES_ESTIMATOR}/pos_std_m/**"]),
         plot("estimator σ attitude (deg)", [f"{UAV_SERIES_ESTIMATOR}/att_std_deg/**"]),
         plot("input ages (s)", [f"{UAV_SERIES_LINK}/**"]),
@@ -611,10 +612,10 @@ def build_blueprint(ugv_ids: Sequence[str] = (DEFAULT_UGV_ID,), window_s: float 
             rrb.Spatial3DView(name="truth in W", origin="/", contents=[f"{SIM_WORLD}/**"],
                               eye_controls=rrb.EyeControls3D(position=[-12.0, -12.0, 10.0], look_target=[0.0, 0.0, 0.0],
                                                              tracking_entity=SIM_WORLD_UGV, eye_up=[0.0, 0.0, 1.0])),
-            rrb.StateTimelineView(name="UAV mode", contents=[UAV_MODE], time_ranges=window),
+            rrb.StateTimelineView(name="UAV mode, MPC status", contents=[UAV_MODE, UAV_MPC_STATUS], time_ranges=window),
             rrb.TextLogView(name="log", contents=[UAV_LOG, SIM_LOG] + [ugv_path(u, "log") for u in ugv_ids],
                             columns=rrb.TextLogColumns(text_log_columns=["LogLevel", "Body"])),
-            row_shares=[3.0, 1.0, 2.3],
+            row_shares=[2.5, 1.7, 1.9],
         ),
         column_shares=[1.25, 1.3, 1.1],
     )

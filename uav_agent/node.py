@@ -498,8 +498,10 @@ class UAVAgent:
                                         pred.dt_s)
 
     def _ages(self, now: float) -> dict[str, float]:
+        # the inputs the control loop uses (the heartbeat's 1 Hz sawtooth would hide them; a lost
+        # link shows as a growing attitude age)
         out = {"ugv_motion": (now - self._ugv_last_rx) if self._ugv_last_rx is not None else math.inf,
-               "autopilot": self.link.health().heartbeat_age_s}
+               "attitude": (now - self._att_rx) if self._att_rx is not None else math.inf}
         det = self.pipeline.last_detection
         out["camera"] = (now - det.stamp_s) if det is not None else math.inf
         return {k: float(min(v, 1e6)) for k, v in out.items()}

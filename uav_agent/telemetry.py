@@ -29,9 +29,10 @@ put); the Rerun work runs on the telemetry thread. ``stamp_s``: s on the pipelin
         path_hz, the UGV's forecast path in N (``ugv_forecast_path``).
     mpc(stamp_s, solve_ms, iterations, osqp_status, status)    series_hz
         MPC step time (ms), OSQP iterations, OSQP's status string, the controller's status
-        ('ok', 'fallback_shift', ...); a change of either status is also a text-log entry.
+        ('ok', 'fallback_shift', ...); a change of the controller's status is a StateChange lane
+        (``uav/mpc_status``) and a text-log entry with OSQP's status at that step.
     link_ages(stamp_s, ages_s)                                  health_hz
-        {input name: age of its newest sample (s)} (e.g. 'camera', 'ugv_motion', 'mavlink').
+        {input name: age of its newest sample (s)} (the node: 'camera', 'ugv_motion', 'attitude').
     mode(stamp_s, mode, reason='')                              on change
         the node's state ('nominal' -> 'degraded' -> 'failsafe', ...): a StateChange lane and
         a text-log entry (WARN for degraded, ERROR for failsafe).
@@ -59,7 +60,6 @@ NX = 13  # common.model's state size (kept literal: telemetry must not build the
 MODE_LEVELS = {"nominal": "INFO", "degraded": "WARN", "failsafe": "ERROR"}
 MODE_COLORS = {"nominal": (44, 160, 44), "degraded": (255, 165, 0), "failsafe": (214, 39, 40)}
 FORECAST_AHEAD_S = 1.0
-OSQP_OK = ("solved",)
 
 # image overlay geometry (px) and 3-D sizes (m)
 CENTRE_CROSS_PX = 20.0
@@ -143,7 +143,6 @@ def _log_statics(rec, cam: CameraConfig, gimbal: GimbalConfig) -> None:
         (f"{T.UAV_SERIES_OMEGA_Z}/forecast_1s", "forecast made 1 s before", T.COLOR_FORECAST_AHEAD),
         (T.UAV_SERIES_MPC_TIME, "step", T.COLOR_ESTIMATE),
         (f"{T.UAV_SERIES_MPC_QP}/iterations", "iterations", T.COLOR_ESTIMATE),
-        (f"{T.UAV_SERIES_MPC_QP}/solved", "solved", T.COLOR_FORECAST_AHEAD),
         (f"{T.UAV_SERIES_ESTIMATOR}/pos_std_m/x", "σ x (m)", (31, 119, 180)),
         (f"{T.UAV_SERIES_ESTIMATOR}/pos_std_m/y", "σ y (m)", (44, 160, 44)),
         (f"{T.UAV_SERIES_ESTIMATOR}/pos_std_m/z", "σ z (m)", (148, 103, 189)),
@@ -220,6 +219,12 @@ def _log_forecast_path(rec, v_x: float, a_x: np.ndarray, omega_z: np.ndarray, dt
     _log_strip(rec, T.UAV_SCENE_UGV_FORECAST, ugv_forecast_path(v_x, a_x, omega_z, dt_s), T.COLOR_UGV)
 
 
+def _log_state(rec, path: str, state: str) -> None:
+    import rerun as rr
+
+    rec.log(path, rr.StateChange(state=state))
+
+
 def _log_mode(rec, mode: str, text: str, level: str) -> None:
     import rerun as rr
 
@@ -237,7 +242,7 @@ class UAVTelemetry:
         self._centre = (camera.width_px / 2.0, camera.height_px / 2.0)
         self._jpeg = tele.cfg.image_jpeg_quality
         self._mode: str | None = None
-        self._status: tuple[str, str] | None = None
+        self._status: str | None = None  # the controller status last logged
         self._ahead_index: dict[float, int] = {}
         if tele.enabled:
             tele.static("uav.statics", _log_statics, camera, gimbal)
@@ -357,16 +362,16 @@ class UAVTelemetry:
         t = self.tele
         if not t.enabled:
             return
-        key = (str(osqp_status), str(status))
-        if key != self._status:
-            if self._status is not None or key != ("solved", "ok"):
-                level = "INFO" if key == ("solved", "ok") else "WARN"
+        status = str(status)
+        if status != self._status:  # a lane and a log entry on change (OSQP's own string flips often)
+            if self._status is not None or status != "ok":
+                level = "INFO" if status == "ok" else "WARN"
                 text_event(t, T.UAV_LOG, stamp_s, f"MPC: status {status}, OSQP {osqp_status}", level)
-            self._status = key
+            t.enqueue("uav.mpc_status", stamp_s, _log_state, T.UAV_MPC_STATUS, status)
+            self._status = status
         t.submit("uav.mpc", "series", stamp_s, log_scalars, [
             (T.UAV_SERIES_MPC_TIME, float(solve_ms)),
             (f"{T.UAV_SERIES_MPC_QP}/iterations", float(iterations)),
-            (f"{T.UAV_SERIES_MPC_QP}/solved", 1.0 if osqp_status in OSQP_OK else 0.0),
         ])
 
     def link_ages(self, stamp_s: float, ages_s: Mapping[str, float]) -> None:

@@ -102,7 +102,7 @@ def test_mode_is_logged_on_changes_only(tmp_path, read_rrd, clean_env):
     texts = [v[0] for v in rrd.column("uav/log", "TextLog:text")[1]]
     assert texts == ["mode nominal", "MPC: status fallback_shift, OSQP maximum iterations reached",
                      "mode nominal -> degraded", "mode degraded -> failsafe"]  # in time order
-    assert [v[0] for v in rrd.column("uav/series/mpc/qp/solved", "Scalars:scalars")[1]] == [1.0, 1.0, 0.0]
+    assert [v[0] for v in rrd.column("uav/mpc_status", "StateChange:state")[1]] == ["ok", "fallback_shift"]  # on change
 
 
 # -- the UGV agent --------------------------------------------------------------------------------
