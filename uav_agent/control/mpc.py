@@ -26,9 +26,10 @@ stages, linear interpolation). OSQP's time limit is what is left of ``step_budge
 linearization, so a step never overruns the control period. A cold start (first call, after reset
 or hover fallback) starts from x0 held with hover controls and runs ``init_iterations`` SQP
 iterations (loose tolerances first) within ``cold_step_budget_ms`` (one late cycle rather than a
-hover that repeats itself); a cold start whose first QP the time limit stopped still falls back, and the next step's cold start continues OSQP from that iterate
-(``cold_resume_steps`` in a row), so that cold starts that never fit the budget alone (a loaded
-machine: ~12 ms here idle against the agent's 6 ms) still converge over a few steps.
+hover that repeats itself: three SQP iterations from scratch take 8-12 ms here idle, the agent's
+steps 6 ms). A cold start whose first QP the time limit still stopped falls back, and the next
+step's cold start continues OSQP from that iterate (``cold_resume_steps`` in a row), so that cold
+starts that never fit the budget alone still converge over a few steps.
 
 Robustness on the real plant: x0's quaternion is put in the warm start's hemisphere (q and -q
 are one attitude, the linearization is not sign-invariant; a measured relative yaw near 180 deg
