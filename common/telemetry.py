@@ -572,10 +572,11 @@ def build_blueprint(ugv_ids: Sequence[str] = (DEFAULT_UGV_ID,), window_s: float 
 
     Top row: the camera image with the tags, the image centre and the target; the 3-D scene in
     N (UAV, camera frustum, reference, MPC plan, UGV forecast, true pose); the truth in W (the
-    eye follows the UGV) above the lanes of the UAV's mode and the MPC's status, and the text log. Below, a 5x2 grid of time
-    series over the last ``window_s`` seconds: image plane, gimbal / body pitch, a_x, omega_z,
-    UGV odometry; MPC step time, OSQP iterations, estimator position and attitude std, the ages
-    of the inputs the control loop uses (camera detection, UGV motion, autopilot attitude).
+    eye follows the UGV) above the lanes of the UAV's mode and the MPC's status, and the text
+    log. Below, a 5x2 grid of time series over the last ``window_s`` seconds: image plane,
+    gimbal / body pitch, a_x, omega_z, UGV odometry; MPC step time, OSQP iterations, estimator
+    position and attitude std, the ages of the inputs the control loop uses (camera detection,
+    UGV motion, autopilot attitude).
     """
     import rerun.blueprint as rrb
 

@@ -15,7 +15,7 @@ control:
   reference: {kind: circle, radius_m: 1.0, rate_rad_s: 0.5, height_m: 2.0}
   ugv_history_s: 1.0
   step_budget_ms: 6.0                # OSQP's time limit: what is left of 6 ms after the linearization
-  cold_step_budget_ms: 30.0          # a cold start (first state, after a hover): ~3 ms idle, 5-10x loaded
+  cold_step_budget_ms: 30.0          # a cold start (first state, after a hover): 8-12 ms idle, more loaded
 predictor:
   kind: tcn                          # the shipped model (uav_agent/prediction/models/tcn_sim.npz)
 link:

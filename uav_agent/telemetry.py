@@ -228,7 +228,7 @@ def _log_state(rec, path: str, state: str) -> None:
 def _log_mode(rec, mode: str, text: str, level: str) -> None:
     import rerun as rr
 
-    rec.log(T.UAV_MODE, rr.StateChange(state=mode))
+    _log_state(rec, T.UAV_MODE, mode)
     rec.log(T.UAV_LOG, rr.TextLog(text, level=level))
 
 
