@@ -34,8 +34,15 @@ What holds and what does not (measured on this machine, see ``print_table``):
   tilt, orientation 4-9 deg in frontal views. With ``optics.mip_bias: -1`` every far cell with a
   tilt <= 45 deg meets the position target (``test_far_positions_with_a_sharper_texture_level``);
   views along the bundle's normal (tilt 0, 0-40 deg off-axis) still miss the orientation target
-  there (2-6 deg): synthetic frames reach 0.4-1.4 deg (uav_agent/perception/README.md), so the rest of
-  the gap is the rendered corners' precision, not isolated further.
+  there (2-6 deg) with the outer tag's corners within 0.03-0.09 px (rms per axis) of the truth: the
+  Cramer-Rao bound of four corners on a 24 px tag. The pose's own covariance (the PnP's
+  sigma^2 (J^T J)^-1) puts the orientation's 1 sigma at 2.6-5.7 deg there; at 5 m on the axis it is
+  2.4-4 deg (per tilt axis) at 0.05 px of corner noise, so 2 deg needs corners to ~0.02-0.03 px
+  (asserted in the same test: corners precise, errors within what the covariance says). The sharper
+  level is not the default: it loses the bundle at 0.5 m and 60 deg tilt (the texture's level 0
+  instead of 1; the outer tag is not decoded there with either, the middle one only from level 1,
+  likely its centre bits under the innermost tag), and picking the level from the footprint's
+  longer axis instead (with a smaller bias) loses 3 m at 60 deg tilt.
 - STEEP_FAR (physical, asserted as what is reachable): 60 deg tilt beyond 3 m: the outer tag's cells
   are <= 1.9 px across; a pose, when given, carries a covariance that says so (sigma_p >= 5 cm,
   normalized error squared below chi2(6)'s 99.9 % point).
@@ -68,6 +75,8 @@ AZIMUTHS_DEG = (0.0, 45.0, 90.0, 135.0)
 MAX_OFF_AXIS_DEG = 60.0
 MAX_ROT_DEG = 2.0
 CHI2_6_999 = 22.46
+CHI2_3_999 = 16.27
+MAX_FAR_CORNER_RMS_PX = 0.15  # outer tag at 4-5 m along the normal: measured 0.03-0.09 px
 
 P_N_IN_W = np.array([12.0, -3.0, 0.0])
 YAW_N = 0.4
@@ -150,17 +159,26 @@ def _rot_err_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(R_a @ R_b.T) - 1.0) / 2.0, -1.0, 1.0))))
 
 
-def _measure(setup, sim_cfg, cells: list[dict]) -> list[dict]:
+def _measure(setup, sim_cfg, cells: list[dict], corners: bool = False) -> list[dict]:
+    """Per cell: found, position / orientation error, NEES, sigma_p; with ``corners`` also each
+    detected tag's corner error against the truth (``corner_rms_px``: id -> rms px)."""
     det = BundleDetector(setup.bundle, setup.calibration, setup.config)
     out = []
     for c in cells:
         img, R, p = _render(setup, sim_cfg, c)
         d = det.detect(CameraFrame(stamp_s=0.0, image=img))
         row = dict(c, category=category(c), found=d.pose is not None, reason=d.reason)
+        if corners:
+            tags = det.detect_tags(img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
+            row["corner_rms_px"] = {
+                i: float(np.sqrt(np.mean(np.sum((px - setup.calibration.project_px(
+                    tag_corners_in_N(setup.bundle.tag(i)) @ R.T + p)) ** 2, axis=1)) / 2.0))
+                for i, px in tags.items()}
         if d.pose is not None:
             e = np.concatenate([cv2.Rodrigues(R @ d.pose.R_C_N.T)[0].ravel(), p - d.pose.p_N_in_C])
             row.update(dp_m=float(np.linalg.norm(d.pose.p_N_in_C - p)), dR_deg=_rot_err_deg(d.pose.R_C_N, R),
                        nees=float(e @ np.linalg.solve(d.pose.cov, e)),
+                       nees_R=float(e[:3] @ np.linalg.solve(d.pose.cov[:3, :3], e[:3])),
                        sigma_p_m=float(np.sqrt(np.trace(d.pose.cov[3:, 3:]))), tags=d.pose.tag_ids)
             row["meets"] = row["dp_m"] <= target_m(c["range"]) and row["dR_deg"] <= MAX_ROT_DEG
         else:
@@ -221,7 +239,7 @@ def test_far_positions_with_a_sharper_texture_level(setup):
     sharp = base.model_copy(update={"render": base.render.model_copy(
         update={"optics": base.render.optics.model_copy(update={"mip_bias": -1.0})})})
     cells = [c for c in _cells(setup) if category(c) == "FAR_LOD" and c["tilt"] in (0.0, 30.0, 45.0)]
-    rows = _measure(setup, sharp, cells)
+    rows = _measure(setup, sharp, cells, corners=True)
     print_table(rows)
     bad_p = [(r["range"], r["tilt"], r["az"], r["off"], r["dir"], r.get("dp_m")) for r in rows
              if not r["found"] or r["dp_m"] > target_m(r["range"])]
@@ -229,6 +247,16 @@ def test_far_positions_with_a_sharper_texture_level(setup):
     bad_R = [(r["range"], r["tilt"], r["az"], round(r["dR_deg"], 2)) for r in rows
              if r["tilt"] >= 30.0 and r["dR_deg"] > MAX_ROT_DEG]
     assert not bad_R, bad_R
+    # along the normal the orientation misses 2 deg with precise corners, within what the pose's
+    # covariance says: the bound of the corners' precision, not a detector error
+    normal = [r for r in rows if r["tilt"] == 0.0]
+    outer = max(setup.bundle.tags, key=lambda t: t.side_m).id
+    bad_c = [(r["range"], r["off"], r["dir"], r["corner_rms_px"]) for r in normal
+             if r["corner_rms_px"].get(outer, math.inf) > MAX_FAR_CORNER_RMS_PX]
+    assert not bad_c, bad_c
+    bad_n = [(r["range"], r["off"], r["dir"], round(r["dR_deg"], 2), round(r["nees_R"], 1)) for r in normal
+             if r["nees_R"] >= CHI2_3_999]
+    assert not bad_n, bad_n
 
 
 def test_steep_far_views_report_their_uncertainty(grid):
