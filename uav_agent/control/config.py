@@ -167,6 +167,16 @@ class PIDGains(StrictModel):
     derivative_filter_s: float = Field(0.05, ge=0.0, description="first-order filter on de/dt")
 
 
+class DisturbanceSettings(StrictModel):
+    """Offset-free MPC (``uav_agent.control.disturbance``): the UAV's unmodelled acceleration (drag,
+    wind, thrust mapping) estimated from the velocity residual and carried over the horizon."""
+
+    enabled: bool = Field(False, description="estimate and compensate it (off: f_Psi as it is)")
+    time_constant_s: float = Field(1.0, gt=0.0, le=60.0, description="low-pass of the velocity residual (s)")
+    max_m_s2: float = Field(3.0, gt=0.0, le=20.0, description="cap on each axis of the estimate (m/s^2)")
+    max_gap_s: float = Field(0.05, gt=0.0, le=1.0, description="a longer gap between steps forgets it (s)")
+
+
 class MPCConfig(StrictModel):
     """One method's MPC (and gimbal) configuration."""
 
@@ -221,6 +231,7 @@ class MPCConfig(StrictModel):
     units: QPUnits = QPUnits()
     osqp: OSQPSettings = OSQPSettings()
     pid: PIDGains = PIDGains()
+    disturbance: DisturbanceSettings = DisturbanceSettings()
 
     step_budget_ms: float | None = Field(
         None, gt=0.0, le=1000.0, description="wall-clock budget of one MPC step (ms): OSQP's time "

@@ -31,6 +31,7 @@ from common.model import IX_Q, IX_THETA, IX_UI, IX_VI, NX, consistent_image_stat
 from common.reference import Reference
 from common.rotations import yaw_of_quat
 from uav_agent.control.config import MPCConfig, PIDGains, load_mpc_config
+from uav_agent.control.disturbance import DisturbanceObserver
 from uav_agent.control.mpc import MPCSolution, MPCSolver
 from uav_agent.prediction.base import TargetMotionPredictor
 from uav_agent.prediction.zoh import ZOHPredictor
@@ -164,6 +165,9 @@ class MPCController:
         self.problems: list[MPCProblem] = []
         self.last_solution: MPCSolution | None = None
         self._t_last: float | None = None
+        ds = cfg.disturbance
+        self.disturbance = (DisturbanceObserver(self.solver.params, cfg.dt_s, ds.time_constant_s, ds.max_m_s2,
+                                                ds.max_gap_s) if ds.enabled else None)
 
     def reset(self, t_s: float = 0.0) -> None:
         self.solver.reset()
@@ -173,6 +177,8 @@ class MPCController:
         self._t_last = None
         self.problems = []
         self.last_solution = None
+        if self.disturbance is not None:
+            self.disturbance.reset()
 
     def build_x0(self, obs: Observation) -> np.ndarray:
         """Measured state for the MPC: normalized quaternion, theta clamped into range (fixed
@@ -214,11 +220,17 @@ class MPCController:
         v_ugv = ugv_speed_horizon(obs.ugv_history, obs.t_s, psi, self.cfg.dt_s, self.cfg.ugv_speed_extrapolation_s,
                                   self.vehicle.ugv.speed_max_m_s)
         elapsed = None if self._t_last is None else obs.t_s - self._t_last
+        psi_target = psi  # the target's own motion: v_ugv above and the observer's model below use it
+        if self.disturbance is not None:
+            self.disturbance.update(obs.t_s, x0, obs.target_visible)
+            psi = self.disturbance.apply(psi)
         if self.record:
             self.problems.append(MPCProblem(x0.copy(), x_ref, psi.copy(), elapsed, v_ugv.copy()))
         sol = self.solver.solve(x0, x_ref, psi, elapsed_s=elapsed, ugv_speed=v_ugv)
         self.last_solution = sol
         u0 = sol.u[0]
+        if self.disturbance is not None:
+            self.disturbance.applied(u0, psi_target[0])
         if self.cfg.gimbal == "mpc":
             gimbal_rate = float(u0[4])
         elif self.cfg.gimbal == "pid":
@@ -233,6 +245,8 @@ class MPCController:
             "osqp_status": sol.osqp_status,  # OSQP's own status string
             "slack_max": sol.slack_max,
         }
+        if self.disturbance is not None:
+            info["disturbance_N_m_s2"] = self.disturbance.d_N.copy()
         return Command(
             thrust_m_s2=float(u0[0]),
             omega_B=np.array(u0[1:4], dtype=float),
