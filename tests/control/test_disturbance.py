@@ -116,3 +116,13 @@ def test_offset_free_tracking_under_drag(vehicle, params, untimed, enabled):
     else:
         assert offset > 0.05, offset  # what the observer is for: the plain MPC settles off
         assert "disturbance_N_m_s2" not in cmd.info
+
+
+def test_the_shipped_offset_free_config_is_copa_with_the_observer_on():
+    from common.config import REPO_ROOT
+    from uav_agent.control.config import load_mpc_config
+
+    base = load_mpc_config(REPO_ROOT / "configs/mpc/copa.yaml")
+    of = load_mpc_config(REPO_ROOT / "configs/mpc/offset_free/copa.yaml")
+    assert of.disturbance.enabled and not base.disturbance.enabled
+    assert of.model_copy(update={"disturbance": base.disturbance}) == base  # nothing else drifted apart
