@@ -50,4 +50,4 @@ osqp:
   rho: 0.1
 disturbance:
   enabled: true
-  time_constant_s: 1.0
+  time_constant_s: 3.0
