@@ -45,8 +45,8 @@
 # weight). accel_l1 100 kept the envelope tighter still and lost trial 87 Out-of-Range (5 m
 # behind). The old tilt_constraint (|q_x|, |q_y| bound) is gone: the envelope rows replace it.
 # disturbance (offset-free tracking against drag) is off, as in every result in docs/results but one:
-# on (configs/mpc/offset_free/copa.yaml), compare seed 0 RMSE 0.88 -> 0.58 m but 29/30 (trial 8
-# Out-of-FOV): these weights were tuned without it (uav_agent/control/README.md, 'Offset-free tracking').
+# on (configs/mpc/offset_free/copa.yaml), compare seed 0: 30/30, RMSE 0.88 -> 0.61 m, envelope windows
+# over 26.7 -> 30.7 % (uav_agent/control/README.md, 'Offset-free tracking').
 method: copa
 horizon: 20
 dt_s: 0.1

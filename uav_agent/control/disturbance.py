@@ -9,7 +9,8 @@ acceleration d_N (3, m/s^2, in N) from the measured relative velocity against th
     r_k = (v_k - v_{k-1}) / dt - mean(f_v(x_{k-1}, u_{k-1}, psi_{k-1}), f_v(x_k, u_{k-1}, psi_{k-1}))
     d_k = d_{k-1} + (dt / tau) (r_k - d_{k-1}),   |d| <= max_m_s2 (per axis)
 
-(a first-order low-pass of the velocity residual: its noise is ~sigma_v / tau, not sigma_v / dt).
+(a first-order low-pass of the velocity residual: its noise is ~sigma_v / tau, not sigma_v / dt;
+tau 3 s by default, ``DisturbanceSettings``).
 In f_Psi a UAV acceleration enters exactly as the target's acceleration with the opposite sign
 (v_dot = ... + R_N_B T - a_N), so the controller passes Psi with a_N - d over the horizon: the
 model is unchanged, and the envelope's world-acceleration rows then bound the UAV's acceleration
