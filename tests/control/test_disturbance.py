@@ -68,13 +68,14 @@ def test_held_while_the_target_is_unseen_and_capped(params):
     assert np.allclose(np.abs(capped[-1]), [0.5, 0.5, 0.4], atol=1e-3)  # |D_TRUE| capped per axis
 
 
-def test_a_gap_or_a_non_finite_state_forgets_it(params):
+def test_a_gap_holds_it_and_a_non_finite_state_forgets_it(params):
     obs = observer(params, tau=0.3)
     run_open_loop(obs, params, 2.0)
-    assert np.linalg.norm(obs.d_N) > 1.0
+    d = obs.d_N.copy()
+    assert np.linalg.norm(d) > 1.0
     x = consistent_image_state(HOVER, params)
-    assert np.all(obs.update(10.0, x, True) == 0.0)  # 8 s after the last step
-    run_open_loop(obs, params, 2.0)
+    obs.applied(np.array([9.81, 0.0, 0.0, 0.0, 0.0]), np.zeros(NP))
+    assert np.array_equal(obs.update(10.0, x, True), d)  # 8 s after the last step: no velocity difference
     bad = x.copy()
     bad[IX_V.start] = np.nan
     assert np.all(obs.update(20.0, bad, True) == 0.0)

@@ -176,7 +176,8 @@ class DisturbanceSettings(StrictModel):
         3.0, gt=0.0, le=60.0, description="low-pass of the velocity residual (s; 1 s lost compare trial 8 "
         "Out-of-FOV, 3 s flies all 30)")
     max_m_s2: float = Field(3.0, gt=0.0, le=20.0, description="cap on each axis of the estimate (m/s^2)")
-    max_gap_s: float = Field(0.05, gt=0.0, le=1.0, description="a longer gap between steps forgets it (s)")
+    max_gap_s: float = Field(0.05, gt=0.0, le=1.0, description="across a longer gap between steps it is held, "
+                             "not updated (s)")
 
 
 class MPCConfig(StrictModel):

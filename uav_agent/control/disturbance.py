@@ -18,7 +18,8 @@ with the disturbance in it (thrust plus drag), which is what the UAV does. d als
 the target-motion forecast gets wrong; tau makes it follow the slow part only.
 
 The estimate is held (not updated) while the target is unseen (the state is then a prediction)
-and forgotten after a gap in the steps longer than ``max_gap_s`` or a non-finite input.
+and across a gap between steps longer than ``max_gap_s`` (an overrun on a loaded machine: a
+velocity difference over it says little); a non-finite input or ``reset`` forgets it.
 """
 
 from __future__ import annotations
@@ -60,10 +61,7 @@ class DisturbanceObserver:
         if prev is None or applied is None:
             return self.d_N
         dt = float(t_s) - prev[0]
-        if not 0.0 < dt <= self.max_gap_s:
-            self.d_N = np.zeros(3)
-            return self.d_N
-        if not visible:
+        if not (0.0 < dt <= self.max_gap_s and visible):
             return self.d_N
         u, psi0 = applied
         model = 0.5 * (self._v_dot(prev[1], u, psi0) + self._v_dot(x, u, psi0))
