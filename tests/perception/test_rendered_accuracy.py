@@ -60,7 +60,7 @@ from common.bundle import tag_corners_in_N
 from sim.config import load_sim_config
 from sim.render.camera import make_renderer
 from sim.render.world import RenderWorld
-from uav_agent.perception.detector import BundleDetector
+from uav_agent.perception.detector import BundleDetector, to_gray
 from uav_agent.perception.setup import load_perception
 from uav_agent.perception.synthetic import camera_pose_looking_at
 from uav_agent.perception.types import CameraFrame
@@ -169,7 +169,7 @@ def _measure(setup, sim_cfg, cells: list[dict], corners: bool = False) -> list[d
         d = det.detect(CameraFrame(stamp_s=0.0, image=img))
         row = dict(c, category=category(c), found=d.pose is not None, reason=d.reason)
         if corners:
-            tags = det.detect_tags(img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
+            tags = det.detect_tags(to_gray(img))
             row["corner_rms_px"] = {
                 i: float(np.sqrt(np.mean(np.sum((px - setup.calibration.project_px(
                     tag_corners_in_N(setup.bundle.tag(i)) @ R.T + p)) ** 2, axis=1)) / 2.0))

@@ -34,7 +34,8 @@ class DisturbanceObserver:
     previous step's command and target motion; ``apply(psi (H, 6)) -> psi`` with a_N - d."""
 
     def __init__(self, params: ModelParams, dt_s: float, time_constant_s: float, max_m_s2: float, max_gap_s: float):
-        self._f = ActivePerceptionModel(params, dt_s).f
+        # f at both ends of the step in one CasADi call (two calls cost ~2x: the call overhead dominates)
+        self._f_ends = ActivePerceptionModel(params, dt_s).f.map(2)
         self.time_constant_s = float(time_constant_s)
         self.max_m_s2 = float(max_m_s2)
         self.max_gap_s = float(max_gap_s)
@@ -46,9 +47,6 @@ class DisturbanceObserver:
         self.d_N = np.zeros(3)
         self._prev = None
         self._applied = None
-
-    def _v_dot(self, x: np.ndarray, u: np.ndarray, psi0: np.ndarray) -> np.ndarray:
-        return np.asarray(self._f(x, u, psi0)).ravel()[IX_V]
 
     def update(self, t_s: float, x: np.ndarray, visible: bool) -> np.ndarray:
         """The estimate after the measured state x at t_s (s)."""
@@ -64,7 +62,8 @@ class DisturbanceObserver:
         if not (0.0 < dt <= self.max_gap_s and visible):
             return self.d_N
         u, psi0 = applied
-        model = 0.5 * (self._v_dot(prev[1], u, psi0) + self._v_dot(x, u, psi0))
+        v_dot = np.asarray(self._f_ends(np.column_stack([prev[1], x]), u, psi0))[IX_V]  # (3, 2)
+        model = 0.5 * (v_dot[:, 0] + v_dot[:, 1])
         r = (x[IX_V] - prev[1][IX_V]) / dt - model
         if not np.all(np.isfinite(r)):
             return self.d_N
