@@ -87,6 +87,14 @@ class TagDetectorConfig(StrictModel):
                     "found by it: on smaller or steeply foreshortened tags one window gave corners the edge "
                     "fit accepted with a covariance 4x too small (60 deg tilt at 4-5 m, NEES 93)")
 
+    first_pass_thresh_constant: float | None = Field(
+        10.0, ge=0.0, le=255.0, allow_inf_nan=False,
+        description="the first pass's adaptive-threshold constant (grey levels below the window mean; "
+                    "None: adaptive_thresh_constant): a print's black border is far darker than its "
+                    "surroundings, while a textured ground's faint blobs give most of the contours the "
+                    "pass must trace at a low constant (rendered bench frame: 1.2 ms at 7, 0.45 at 10); a "
+                    "miss falls back to every window at adaptive_thresh_constant")
+
     @field_validator("first_pass_win_size_px")
     @classmethod
     def _odd_window(cls, v: int | None) -> int | None:

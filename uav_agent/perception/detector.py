@@ -104,9 +104,11 @@ def so3_left_jacobian(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) + (1 - math.cos(th)) / th**2 * W + (th - math.sin(th)) / th**3 * (W @ W)
 
 
-def _make_aruco(cfg: TagDetectorConfig, dictionary_name: str, ids: list[int], window_px: int | None = None):
+def _make_aruco(cfg: TagDetectorConfig, dictionary_name: str, ids: list[int], window_px: int | None = None,
+                thresh_constant: float | None = None):
     """An ArucoDetector for the given ids of the family (a sub-dictionary: reported ids are indices
-    into ``ids``); ``window_px``: threshold with that one window instead of the config's range."""
+    into ``ids``); ``window_px``: threshold with that one window instead of the config's range;
+    ``thresh_constant``: instead of the config's adaptive_thresh_constant."""
     import cv2
 
     params = cv2.aruco.DetectorParameters()
@@ -120,7 +122,7 @@ def _make_aruco(cfg: TagDetectorConfig, dictionary_name: str, ids: list[int], wi
     params.adaptiveThreshWinSizeStep = cfg.adaptive_thresh_win_size_step_px
     if window_px is not None:
         params.adaptiveThreshWinSizeMin = params.adaptiveThreshWinSizeMax = window_px
-    params.adaptiveThreshConstant = cfg.adaptive_thresh_constant
+    params.adaptiveThreshConstant = cfg.adaptive_thresh_constant if thresh_constant is None else thresh_constant
     params.minMarkerPerimeterRate = cfg.min_marker_perimeter_rate
     params.errorCorrectionRate = cfg.error_correction_rate
     params.minDistanceToBorder = cfg.min_distance_to_border_px
@@ -161,8 +163,9 @@ class BundleDetector:
         # never identifies a candidate that contains an identified marker)
         self._aruco_levels = [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids) for ids in self._level_ids]
         w = self.cfg.detector.first_pass_win_size_px
+        c = self.cfg.detector.first_pass_thresh_constant
         self._aruco_first = (None if w is None else
-                             [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids, w) for ids in self._level_ids])
+                             [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids, w, c) for ids in self._level_ids])
         self._aruco_roi = [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids) for ids in self._level_ids]
         self._roi_params = [a.getDetectorParameters() for a in self._aruco_roi]
         self._Kinv = np.linalg.inv(calib.K)
