@@ -32,7 +32,7 @@ detector:
   full_frame_every: 15             # and a full-frame search at least every 0.5 s (another tag, another level)
   first_pass_win_size_px: 7        # a full-frame search thresholds with one 7 px window first, every window
   first_pass_min_cell_px: 3.0      # only when that finds no tag with cells >= 3 px: cold 6.2 -> 2.5 ms (bench)
-  first_pass_thresh_constant: 10.0 # ... with a constant of 10 grey levels (7 for every window): the ground's faint blobs
+  first_pass_thresh_constant: 10.0 # ... at 10 grey levels (every window: 7), also in a tracked region: the ground's faint blobs
                                    # drop out, the print's border stays; cold 2.3 -> 1.6 ms (bench), same 141/143 poses
 pose:
   min_corners: 4

@@ -349,18 +349,21 @@ def test_the_one_window_first_pass_gives_the_full_search_pose(bundle, calib, vie
 
 
 def test_a_faint_print_is_found_by_every_window_after_the_first_pass(bundle, calib, view):
-    """The first pass thresholds with a larger constant (``first_pass_thresh_constant``) than every
-    window's: a print whose black and white differ by little more than that constant is missed by
-    it and found by the fallback, at the same accuracy as a print at full contrast."""
+    """The first pass (of a whole frame, and of a tracked region) thresholds with one window and a
+    larger constant (``first_pass_thresh_constant``) than every window's: a print whose black and
+    white differ by little more than that constant is missed by it and found by every window, at
+    the same accuracy as a print at full contrast, and a stream of it is still tracked."""
     dc = PerceptionConfig().detector
     assert dc.first_pass_thresh_constant > dc.adaptive_thresh_constant
     for contrast, first_pass_finds in ((190, True), (24, False)):
         det = BundleDetector(bundle, calib)
-        img, R, p = view(2.0, 20, 30, noise=1.0, black=110 - contrast // 2, white=110 + contrast // 2)
-        d = det.detect_image(img)
-        assert d.pose is not None, d.reason
-        assert np.linalg.norm(d.pose.p_N_in_C - p) <= _target_m(2.0)
-        assert det.counters["first_pass_missed"] == (0 if first_pass_finds else 1)
+        for seq, r in enumerate((2.0, 1.98)):
+            img, R, p = view(r, 20, 30, noise=1.0, seed=seq, black=110 - contrast // 2, white=110 + contrast // 2)
+            d = det.detect(CameraFrame(stamp_s=seq / 30.0, image=img, seq=seq + 1))
+            assert d.pose is not None, d.reason
+            assert np.linalg.norm(d.pose.p_N_in_C - p) <= _target_m(r)
+        assert det.counters["first_pass_missed"] == (0 if first_pass_finds else 1)  # the whole frame once
+        assert det.counters["tracked_frames"] == 1 and det.counters["track_lost"] == 0
 
 
 def test_the_first_pass_window_must_be_odd():

@@ -93,7 +93,8 @@ class TagDetectorConfig(StrictModel):
                     "None: adaptive_thresh_constant): a print's black border is far darker than its "
                     "surroundings, while a textured ground's faint blobs give most of the contours the "
                     "pass must trace at a low constant (rendered bench frame: 1.2 ms at 7, 0.45 at 10); a "
-                    "miss falls back to every window at adaptive_thresh_constant")
+                    "miss falls back to every window at adaptive_thresh_constant. A tracked region is "
+                    "searched the same way (stream p50 1.5 -> 1.0 ms)")
 
     @field_validator("first_pass_win_size_px")
     @classmethod

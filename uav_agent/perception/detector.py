@@ -166,8 +166,10 @@ class BundleDetector:
         c = self.cfg.detector.first_pass_thresh_constant
         self._aruco_first = (None if w is None else
                              [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids, w, c) for ids in self._level_ids])
-        self._aruco_roi = [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids) for ids in self._level_ids]
-        self._roi_params = [a.getDetectorParameters() for a in self._aruco_roi]
+        # a region's passes, per level: the first pass's window and constant (when set), then every window
+        self._roi_passes = [[(a, a.getDetectorParameters()) for a in (
+            ([_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids, w, c)] if w is not None else [])
+            + [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids)])] for ids in self._level_ids]
         self._Kinv = np.linalg.inv(calib.K)
         self._lm_criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, self.pose_cfg.lm_max_iterations, 1e-10)
         dc = self.cfg.detector
@@ -271,11 +273,16 @@ class BundleDetector:
         (``first_pass_win_size_px``), then, when it finds none, every window."""
         if self._aruco_first is not None:
             hits = self._detect(self._aruco_first[level], self._level_ids[level], image, scale)
-            min_side_px = CELLS * self.cfg.detector.first_pass_min_cell_px
-            if hits and all(_side_lengths_px(c).min() >= min_side_px for cs in hits.values() for c in cs):
+            if self._first_pass_found(hits):
                 return hits
             self.counters["first_pass_missed" if not hits else "first_pass_small"] += 1
         return self._detect(self._aruco_levels[level], self._level_ids[level], image, scale)
+
+    def _first_pass_found(self, hits: dict[int, list[np.ndarray]]) -> bool:
+        """A first pass's hits count only when there are some and every side of each spans
+        ``first_pass_min_cell_px`` per cell."""
+        min_side_px = CELLS * self.cfg.detector.first_pass_min_cell_px
+        return bool(hits) and all(_side_lengths_px(c).min() >= min_side_px for cs in hits.values() for c in cs)
 
     def _detect(self, aruco, ids_of_level: list[int], image: np.ndarray, scale: float) -> dict[int, list[np.ndarray]]:
         """Run one detector; real id -> list of corner sets (full-image px, pixel centres kept)."""
@@ -344,12 +351,14 @@ class BundleDetector:
         else:
             scale = 1.0
         k = self._level_of[tag_id]
-        self._roi_params[k].minMarkerPerimeterRate = 0.5 * 4 * scale * side_px / max(roi.shape)
-        self._aruco_roi[k].setDetectorParameters(self._roi_params[k])
-        hits = self._detect(self._aruco_roi[k], self._level_ids[k], roi, scale)
-        if tag_id in hits:
-            self._merge(found, {tag_id: hits[tag_id]}, (u0, v0))
-            return True
+        passes = self._roi_passes[k] if not rescale else self._roi_passes[k][-1:]
+        for j, (aruco, params) in enumerate(passes):
+            params.minMarkerPerimeterRate = 0.5 * 4 * scale * side_px / max(roi.shape)
+            aruco.setDetectorParameters(params)
+            hits = self._detect(aruco, self._level_ids[k], roi, scale)
+            if tag_id in hits and (j == len(passes) - 1 or self._first_pass_found({tag_id: hits[tag_id]})):
+                self._merge(found, {tag_id: hits[tag_id]}, (u0, v0))
+                return True
         return False
 
     # ------------------------------------------------------------------ pose
