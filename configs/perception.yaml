@@ -20,6 +20,7 @@ detector:
   edge_profile_half_cells: 0.5
   edge_max_shift_cells: 0.6
   edge_min_cell_px: 1.6            # narrower cells across an edge (far, foreshortened): keep the detector's corners
+  edge_max_line_rms_cells: 0.045  # ... or whose edge points scatter about a side's line by more (cells): not one clean edge
   nested_min_side_px: 16.0         # look inside a tag for its nested tag only when that would be this large
   nested_roi_side_px: 80.0         # ... in a region scaled so the nested tag spans 80 px (10 px per cell)
   min_marker_distance_rate: 0.05   # OpenCV's 0.125 merged the outer tag with its sheet's outline on the dark deck

@@ -78,6 +78,11 @@ render:                         # simulated camera (sim/render); schema sim/conf
   optics:
     psf_sigma_px: 0.5           # Gaussian lens blur, px; 0 = off
     mip_bias: 0.0               # texture pyramid level offset, octaves (+ = blurrier)
+    ugv_supersample: 2          # the UGV sampled on 2 x 2 sub-pixels, each at its own footprint's level, box-averaged:
+                                # one sample of a pixel-sized level blurred the print ~1.7x more than a pixel's area
+                                # does (4-5 m: edge fits failed, positions off by up to 55 cm; tests/perception/
+                                # test_rendered_accuracy.py)
+    ugv_supersample_max_px: 40000  # ... while the UGV's box is <= 40000 px (~1 m and farther): cost ~ 4 x the box
   ground:                       # plane z = 0 of W: seamless procedural tile (fractal noise, 2 materials, grain, seams)
     tile_px: 2048               # 20.48 m tile at 1 cm
     m_per_px: 0.01

@@ -210,6 +210,13 @@ class OpticsConfig(_FiniteModel):
 
     psf_sigma_px: float = Field(0.5, ge=0.0, le=8.0, description="Gaussian PSF 1 sigma, px; 0 = off")
     mip_bias: float = Field(0.0, ge=-4.0, le=4.0, description="texture pyramid level offset, octaves (+ = blurrier)")
+    ugv_supersample: int = Field(
+        2, ge=1, le=4, description="the UGV (and its print) is sampled on an S x S grid of sub-pixels, each at "
+        "the mip level of its own footprint, and box-averaged to the pixel: the pixel integrates over its "
+        "area as a sensor does, instead of one bilinear sample of a level as coarse as the pixel (1 = off)")
+    ugv_supersample_max_px: int = Field(
+        40000, ge=0, le=10_000_000, description="... while the UGV's box in the image is at most this many px "
+        "(the cost grows with S^2 x the box; a UGV that large is near, its cells many px wide)")
 
 
 class GroundConfig(_FiniteModel):

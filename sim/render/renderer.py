@@ -395,7 +395,9 @@ class CameraRenderer:
             return
         x0, y0, x1, y1 = rect
         info.ugv_rect = rect
-        fp_u = float(np.median(fp[inside]))
+        optics = self.cfg.optics
+        ss = optics.ugv_supersample if (x1 - x0) * (y1 - y0) <= optics.ugv_supersample_max_px else 1
+        fp_u = float(np.median(fp[inside])) / ss
         Lu = round(math.log2(max(fp_u / ugv.m_per_px, 1e-6)) + self.cfg.optics.mip_bias)
         Lu = int(np.clip(Lu, 0, len(ugv.levels) - 1))
         info.ugv_level = Lu
@@ -406,11 +408,16 @@ class CameraRenderer:
         T0 = np.array([[1 / ugv.m_per_px, 0.0, cx0], [0.0, -1 / ugv.m_per_px, cy0], [0.0, 0.0, 1.0]])
         S = np.diag([1 / 2**Lu, 1 / 2**Lu, 1.0])
         H = S @ T0 @ A_NW @ plane_homography(world.R_W_C, c)
-        umap = cv2.perspectiveTransform(self._rays[y0:y1, x0:x1], H)
+        rays = self._rays[y0:y1, x0:x1]
+        if ss > 1:  # sub-pixel centres: the rays are smooth, so interpolating them is exact to << 0.01 px
+            rays = cv2.resize(rays, (ss * (x1 - x0), ss * (y1 - y0)), interpolation=cv2.INTER_LINEAR)
+        umap = cv2.perspectiveTransform(rays, H)
         tex = cv2.remap(
             ugv.levels[Lu], umap, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0)
         )
-        tex = self._blur(tex, streak)
+        tex = self._blur(tex, streak, scale=1.0 / ss)
+        if ss > 1:
+            tex = cv2.resize(tex, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
         value, alpha = cv2.split(tex)
         sub = self._frame[y0:y1, x0:x1]
         cv2.multiply(sub, cv2.bitwise_not(alpha), dst=sub, scale=1.0 / 255.0)

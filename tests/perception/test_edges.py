@@ -108,3 +108,24 @@ def test_refuses_what_it_cannot_fit(pinhole):
     assert not ok.any() and np.array_equal(out, np.stack([c, c + 50]))      # inputs returned
     out, ok = ref.refine(flat, np.zeros((0, 4, 2)))
     assert out.shape == (0, 4, 2) and ok.shape == (0,)
+
+
+def test_refuses_a_side_that_is_not_one_straight_edge(pinhole):
+    """Edge points scattering about their line by more than ``max_line_rms_cells`` (a side with a
+    notched, stepped edge) leave the tag unrefined; the same tag with straight sides is refined."""
+    side = 40.0
+    x0, y0 = 300.3, 200.6
+    c = np.array([[x0, y0], [x0 + side, y0], [x0 + side, y0 + side], [x0, y0 + side]]) - 0.5
+    straight = _exact_axis_tag(x0 - 0.5, y0 - 0.5, side)
+    stepped = straight.copy()
+    top = int(round(y0 - 0.5))
+    for k, u in enumerate(range(int(x0) + 6, int(x0 + side) - 6, 4)):  # the top edge 1.5 px up, every other 4 px
+        if k % 2 == 0:
+            stepped[top - 2:top, u:u + 4] = 30.0
+    ref = EdgeRefiner(pinhole)
+    out, ok = ref.refine(np.clip(straight, 0, 255).astype(np.uint8), c[None])
+    assert ok[0] and np.max(np.abs(out[0] - c)) < 0.1
+    _, ok = ref.refine(np.clip(stepped, 0, 255).astype(np.uint8), c[None])
+    assert not ok[0]
+    _, ok = EdgeRefiner(pinhole, max_line_rms_cells=10.0).refine(np.clip(stepped, 0, 255).astype(np.uint8), c[None])
+    assert ok[0]  # it is the scatter check that refuses it

@@ -18,31 +18,26 @@ The camera and the UGV move (2 m/s, plus 0.5 m/s and ~0.2 rad/s of camera motion
 
 What holds and what does not (measured on this machine, see ``print_table``):
 
-- REACHED: every cell up to 3 m outside the two artefacts below meets the targets (mm and tenths of
-  a degree, typically);
+- REACHED: every cell up to 3 m outside the artefact below meets the targets (mm and tenths of a
+  degree, typically);
 - EDGE_GROUPING: the bundle at the largest off-axis angle (37-55 deg at 1-5 m; its quiet zone a
   few px from the image border), most often toward the image's left/right edge: with OpenCV's
   default minMarkerDistanceRate (0.125) ArucoDetector merged the outer tag's candidate with the
   outline of its white sheet on the UGV's dark plate and lost the outer tag (1 m: only the middle
   tag, orientation 1.4-3.3 deg; 2-5 m: no pose). configs/perception.yaml sets
   ``detector.min_marker_distance_rate: 0.05``: every one of these cells meets the position target
-  and, up to 3 m, the orientation target (at 5 m, 43 deg off-axis: 2.1 deg, FAR_LOD's cause).
-- FAR_LOD (xfail): at 4-5 m the renderer samples the bundle texture from a mip level one octave
-  coarser than the pixel footprint (``RenderInfo.ugv_level`` 5 at 5 m: 3.2 cm texels for 2.1 cm
-  pixels), blurring the print beyond the sensor's PSF; the edge fit then often fails and the pose
-  comes from unrefined corners (sigma 1 px): position errors up to ~40 cm at 4-5 m and 30-45 deg
-  tilt, orientation 4-9 deg in frontal views. With ``optics.mip_bias: -1`` every far cell with a
-  tilt <= 45 deg meets the position target (``test_far_positions_with_a_sharper_texture_level``);
-  views along the bundle's normal (tilt 0, 0-40 deg off-axis) still miss the orientation target
-  there (2-6 deg) with the outer tag's corners within 0.03-0.09 px (rms per axis) of the truth: the
-  Cramer-Rao bound of four corners on a 24 px tag. The pose's own covariance (the PnP's
-  sigma^2 (J^T J)^-1) puts the orientation's 1 sigma at 2.6-5.7 deg there; at 5 m on the axis it is
-  2.4-4 deg (per tilt axis) at 0.05 px of corner noise, so 2 deg needs corners to ~0.02-0.03 px
-  (asserted in the same test: corners precise, errors within what the covariance says). The sharper
-  level is not the default: it loses the bundle at 0.5 m and 60 deg tilt (the texture's level 0
-  instead of 1; the outer tag is not decoded there with either, the middle one only from level 1,
-  likely its centre bits under the innermost tag), and picking the level from the footprint's
-  longer axis instead (with a smaller bias) loses 3 m at 60 deg tilt.
+  and, up to 4 m, the orientation target (5 m, 43 deg off-axis: 2.2 deg, FAR's bound).
+- FAR: 4-5 m, tilt <= 45 deg. Every cell meets the position target (errors <= 2.7 cm against 8-10);
+  the oblique views (30, 45 deg) meet the orientation target too. Along the bundle's normal the
+  orientation is bounded by the corners' precision, not by the detector: at 5 m the outer tag spans
+  24 px and its corners are within 0.02-0.05 px (rms per axis) of the truth, yet the frontal views
+  miss 2 deg in 2 of 12 cells (2.2, 3.8 deg), as the Cramer-Rao bound of four corners on a 24 px tag
+  allows: at 0.05 px of corner noise the orientation's 1 sigma there is 2.4-4 deg per tilt axis, so
+  2 deg needs corners to ~0.02 px. Those misses are asserted as such: corners precise, the error
+  within what the pose's covariance says. (Until the renderer integrated the print over each
+  pixel, ``optics.ugv_supersample``, its one bilinear sample of a pixel-sized mip level blurred the
+  print ~1.7x more than a pixel does: edge fits failed at 4-5 m, positions were off by up to 55 cm
+  and orientations by 4-10 deg.)
 - STEEP_FAR (physical, asserted as what is reachable): 60 deg tilt beyond 3 m: the outer tag's cells
   are <= 1.9 px across; a pose, when given, carries a covariance that says so (sigma_p >= 5 cm,
   normalized error squared below chi2(6)'s 99.9 % point).
@@ -76,7 +71,7 @@ MAX_OFF_AXIS_DEG = 60.0
 MAX_ROT_DEG = 2.0
 CHI2_6_999 = 22.46
 CHI2_3_999 = 16.27
-MAX_FAR_CORNER_RMS_PX = 0.15  # outer tag at 4-5 m along the normal: measured 0.03-0.09 px
+MAX_FAR_CORNER_RMS_PX = 0.15  # outer tag at 4-5 m along the normal: measured 0.02-0.05 px
 
 P_N_IN_W = np.array([12.0, -3.0, 0.0])
 YAW_N = 0.4
@@ -97,7 +92,7 @@ def category(c: dict) -> str:
     if c["range"] >= 1.0 and c["off_is_max"]:
         return "EDGE_GROUPING"
     if c["range"] >= 4.0:
-        return "FAR_LOD"
+        return "FAR"
     return "REACHED"
 
 
@@ -189,7 +184,7 @@ def _measure(setup, sim_cfg, cells: list[dict], corners: bool = False) -> list[d
 
 @pytest.fixture(scope="module")
 def grid(setup):
-    return _measure(setup, load_sim_config(), _cells(setup))
+    return _measure(setup, load_sim_config(), _cells(setup), corners=True)
 
 
 def print_table(rows: list[dict]) -> None:
@@ -217,7 +212,7 @@ def test_pose_accuracy_on_rendered_frames_up_to_3_m(grid):
 
 def test_the_bundle_at_the_largest_off_axis_angles(grid):
     """EDGE_GROUPING: the bundle 37-55 deg off the optical axis meets the position target at every
-    range and the orientation target up to 3 m (beyond: FAR_LOD's texture level)."""
+    range and the orientation target up to 3 m (5 m, 43 deg off-axis: 2.2 deg, FAR's bound)."""
     rows = [r for r in grid if r["category"] == "EDGE_GROUPING"]
     assert len(rows) >= 15 and max(r["off"] for r in rows) >= 54.0
     bad = [(r["range"], r["off"], r["dir"], r.get("dp_m"), r.get("dR_deg")) for r in rows
@@ -225,38 +220,25 @@ def test_the_bundle_at_the_largest_off_axis_angles(grid):
     assert not bad, bad
 
 
-@pytest.mark.xfail(reason="FAR_LOD: the renderer samples the bundle one mip level coarser than the pixel footprint "
-                          "at 4-5 m (module docstring)", strict=False)
-def test_pose_accuracy_on_rendered_frames_at_4_and_5_m(grid):
-    assert not _misses(grid, "FAR_LOD"), _misses(grid, "FAR_LOD")
-
-
-def test_far_positions_with_a_sharper_texture_level(setup):
-    """The FAR_LOD cause: with the bundle sampled one octave finer (``optics.mip_bias: -1``), the
-    position target holds at 4-5 m for every tilt <= 45 deg and the oblique views (>= 30 deg) meet the
-    orientation target too; views along the normal stay at 2-6 deg (module docstring)."""
-    base = load_sim_config()
-    sharp = base.model_copy(update={"render": base.render.model_copy(
-        update={"optics": base.render.optics.model_copy(update={"mip_bias": -1.0})})})
-    cells = [c for c in _cells(setup) if category(c) == "FAR_LOD" and c["tilt"] in (0.0, 30.0, 45.0)]
-    rows = _measure(setup, sharp, cells, corners=True)
-    print_table(rows)
-    bad_p = [(r["range"], r["tilt"], r["az"], r["off"], r["dir"], r.get("dp_m")) for r in rows
+def test_pose_accuracy_on_rendered_frames_at_4_and_5_m(grid, setup):
+    """FAR (module docstring): the position target in every cell, the orientation target in the
+    oblique views; along the normal, where the orientation misses 2 deg, precise corners and an
+    error within what the pose's covariance says (the corners' precision bounds it)."""
+    rows = [r for r in grid if r["category"] == "FAR"]
+    assert len(rows) >= 30
+    bad_p = [(r["range"], r["tilt"], r["az"], r["off"], r["dir"], r.get("dp_m", r["reason"])) for r in rows
              if not r["found"] or r["dp_m"] > target_m(r["range"])]
     assert not bad_p, bad_p
     bad_R = [(r["range"], r["tilt"], r["az"], round(r["dR_deg"], 2)) for r in rows
              if r["tilt"] >= 30.0 and r["dR_deg"] > MAX_ROT_DEG]
     assert not bad_R, bad_R
-    # along the normal the orientation misses 2 deg with precise corners, within what the pose's
-    # covariance says: the bound of the corners' precision, not a detector error
     normal = [r for r in rows if r["tilt"] == 0.0]
+    missed = [r for r in normal if r["dR_deg"] > MAX_ROT_DEG]
+    assert len(missed) <= len(normal) // 4, [(r["range"], r["off"], r["dir"], round(r["dR_deg"], 2)) for r in missed]
     outer = max(setup.bundle.tags, key=lambda t: t.side_m).id
-    bad_c = [(r["range"], r["off"], r["dir"], r["corner_rms_px"]) for r in normal
-             if r["corner_rms_px"].get(outer, math.inf) > MAX_FAR_CORNER_RMS_PX]
+    bad_c = [(r["range"], r["off"], r["dir"], r["corner_rms_px"]) for r in missed
+             if r["corner_rms_px"].get(outer, math.inf) > MAX_FAR_CORNER_RMS_PX or r["nees_R"] >= CHI2_3_999]
     assert not bad_c, bad_c
-    bad_n = [(r["range"], r["off"], r["dir"], round(r["dR_deg"], 2), round(r["nees_R"], 1)) for r in normal
-             if r["nees_R"] >= CHI2_3_999]
-    assert not bad_n, bad_n
 
 
 def test_steep_far_views_report_their_uncertainty(grid):

@@ -194,12 +194,23 @@ def test_rejections_each_counted_by_reason(bundle, calib, view):
 
 
 def test_reprojection_threshold_rejects_a_misplaced_corner(detector, view):
-    img, _, _ = view(1.0, 20, 30)
+    """A corner 7 px off fails the reprojection check; when the tag it belongs to was not
+    edge-refined and a refined tag remains, the pose comes from the refined tags alone, if they
+    fit tightly (a single tag with the misplaced corner fits within 2 px, not within 0.5)."""
+    img, _, p = view(1.0, 20, 30)
     tags = detector.detect_tags(img)
-    assert detector.estimate_pose(tags)[0] is not None
-    tags[379] = tags[379] + [[6.0, -4.0], [0, 0], [0, 0], [0, 0]]  # one corner 7 px off
-    pose, reason = detector.estimate_pose(tags)
+    assert set(tags) == {27, 379} and detector.estimate_pose(tags)[0].tag_ids == (27, 379)
+    bad = dict(tags)
+    bad[379] = tags[379] + [[6.0, -4.0], [0, 0], [0, 0], [0, 0]]
+    pose, reason = detector.estimate_pose(bad)
     assert pose is None and reason == "reprojection"
+    pose, reason = detector.estimate_pose(bad, unrefined={379})
+    assert reason == "" and pose.tag_ids == (27,) and detector.counters["unrefined_dropped"] == 1
+    assert np.linalg.norm(pose.p_N_in_C - p) < 0.01
+    pose, reason = detector.estimate_pose(bad, unrefined={27})  # the misplaced tag was refined
+    assert pose is None and reason == "reprojection"
+    pose, reason = detector.estimate_pose(bad, unrefined={27, 379})  # no refined tag to keep
+    assert pose is None and reason == "reprojection" and detector.counters["unrefined_dropped"] == 2
 
 
 def test_a_mirrored_bundle_is_not_taken_for_the_bundle(detector, calib, bundle):

@@ -50,6 +50,12 @@ class TagDetectorConfig(StrictModel):
         1.6, gt=0.0, le=100.0, allow_inf_nan=False,
         description="tags whose cells are narrower than this across an edge (px, mean along it) keep the "
                     "detector's corners (measured: fits 0.7 px off at 1.4 px, 0.05-0.2 px at >= 1.9 px)")
+    edge_max_line_rms_cells: float = Field(
+        0.045, gt=0.0, le=10.0, allow_inf_nan=False,
+        description="a side whose edge points scatter about their fitted line by more than this (RMS, in "
+                    "cells across the edge) makes the tag keep the detector's corners: on the rendered grid "
+                    "clean edges scatter 0.003-0.035 cells; the one fit above (0.054, ~2 px cells at 5 m and "
+                    "60 deg) had corners 0.36 px off, where the pose's covariance assumes ~0.1")
     nested_min_side_px: float = Field(
         16.0, ge=4.0, le=10000.0, allow_inf_nan=False,
         description="a nested tag is looked for only when its parent predicts it at least this large (px)")
@@ -120,6 +126,12 @@ class BundlePoseConfig(StrictModel):
                     "corners are off by ~1 px, several times the error of a larger tag's")
     max_reprojection_error_px: float = Field(2.0, gt=0.0, le=100.0, allow_inf_nan=False,
                                              description="largest RMS reprojection error of an accepted pose")
+    refined_refit_max_error_px: float = Field(
+        0.5, gt=0.0, le=100.0, allow_inf_nan=False,
+        description="a fit over all tags above max_reprojection_error_px is repeated over the edge-refined "
+                    "tags alone, and that pose accepted only when its RMS error is below this (px): refined "
+                    "corners are good to ~0.1 px, and a single tag's 4 corners leave the fit 2 degrees of "
+                    "freedom, so a loose bound would pass a misplaced corner (7 px off: 1.4 px RMS)")
     range_min_m: float = Field(0.1, gt=0.0, le=1000.0, allow_inf_nan=False, description="nearest plausible |p_N_in_C|")
     range_max_m: float = Field(15.0, gt=0.0, le=1000.0, allow_inf_nan=False, description="farthest plausible |p_N_in_C|")
     corner_sigma_px: float = Field(

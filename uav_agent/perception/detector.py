@@ -175,7 +175,7 @@ class BundleDetector:
         dc = self.cfg.detector
         self._edges = EdgeRefiner(calib, samples_per_side=dc.edge_samples_per_side,
                                   profile_half_cells=dc.edge_profile_half_cells, max_shift_cells=dc.edge_max_shift_cells,
-                                  min_cell_px=dc.edge_min_cell_px)
+                                  min_cell_px=dc.edge_min_cell_px, max_line_rms_cells=dc.edge_max_line_rms_cells)
         self.counters: collections.Counter[str] = collections.Counter()
         self._previous: dict[int, np.ndarray] = {}  # the last frame's tags (tracking, ``_track``)
         self._prev_frame: tuple[int, float] | None = None  # its (seq, stamp_s)
@@ -365,13 +365,31 @@ class BundleDetector:
     def estimate_pose(self, tags: dict[int, np.ndarray], stamp_s: float = 0.0, seq: int = 0,
                       unrefined: set[int] | frozenset[int] = frozenset()) -> tuple[BundlePose | None, str]:
         """(pose, '') from detected tag corners (id -> (4, 2) distorted px), or (None, reason).
-        unrefined: tags whose corners were not edge-refined (noisier: ``unrefined_corner_sigma_px``)."""
-        import cv2
+        unrefined: tags whose corners were not edge-refined (noisier: ``unrefined_corner_sigma_px``).
 
+        A fit whose reprojection error is above the threshold is repeated without the unrefined tags
+        when refined ones remain (counted as 'unrefined_dropped'), and that pose kept when it fits
+        within ``refined_refit_max_error_px``: an outline the edge fit could not confirm (clipped,
+        or merged with its surroundings) does not cost the pose that the refined tags agree on."""
         cfg = self.pose_cfg
         ids = [i for i in sorted(tags) if tag_side_px(tags[i]) >= cfg.min_tag_side_px]
         if not ids:
             return None, "too_small"
+        pose, reason = self._fit(tags, ids, stamp_s, seq, unrefined)
+        refined = [i for i in ids if i not in unrefined]
+        if reason == "reprojection" and refined and len(refined) < len(ids) and 4 * len(refined) >= cfg.min_corners:
+            self.counters["unrefined_dropped"] += 1
+            refit, why = self._fit(tags, refined, stamp_s, seq, frozenset())
+            if refit is not None and refit.reprojection_error_px <= cfg.refined_refit_max_error_px:
+                return refit, why
+        return pose, reason
+
+    def _fit(self, tags: dict[int, np.ndarray], ids: list[int], stamp_s: float, seq: int,
+             unrefined: set[int] | frozenset[int]) -> tuple[BundlePose | None, str]:
+        """One PnP over the corners of ``ids``: (pose, '') or (None, reason)."""
+        import cv2
+
+        cfg = self.pose_cfg
         n = 4 * len(ids)
         if n < cfg.min_corners:
             return None, "too_few_corners"

@@ -20,7 +20,8 @@ that is a 2-5 % range error. Here every side of the black border is located inst
 
 A tag whose cells are narrower than ``min_cell_px`` across any edge (on average along it: far,
 foreshortened tags, where the fits were measured 0.7 px off), a side with
-too few valid profiles or too little contrast, or a corner that moves further than
+too few valid profiles or too little contrast, or whose edge points scatter about their line by
+more than ``max_line_rms_cells`` of a cell, or a corner that moves further than
 ``max_shift_cells`` of a cell (at least ``min_shift_px``, at most ``max_shift_px``), leaves the
 tag's corners as they were (None: the caller counts it).
 """
@@ -64,9 +65,10 @@ class EdgeRefiner:
     def __init__(self, calib: CameraCalibration, *, samples_per_side: int = 16, profile_half_cells: float = 0.5,
                  step_px: float = 0.1, corner_clearance_cells: float = 1.0, min_contrast: float = 10.0,
                  max_shift_cells: float = 0.6, min_shift_px: float = 1.5, max_shift_px: float = 3.0,
-                 min_cell_px: float = 1.6, cells: int = 8):
+                 min_cell_px: float = 1.6, max_line_rms_cells: float = 0.045, cells: int = 8):
         self.calib = calib
         self.min_cell_px = min_cell_px
+        self.max_line_rms_cells = max_line_rms_cells
         self.n = samples_per_side
         self.half_cells = profile_half_cells
         self.step_px = step_px
@@ -165,7 +167,14 @@ class EdgeRefiner:
         med = np.take_along_axis(d_sorted, np.maximum((n_valid - 1) // 2, 0)[..., None], axis=2)[..., 0]
         keep = valid & (d <= np.maximum(0.05, 3.0 * 1.4826 * np.where(n_valid > 0, med, 0.0))[..., None])
         refit = keep.sum(axis=2) >= 3
-        lines = _fit_lines(und, np.where(refit[..., None], keep, valid).astype(np.float64))
+        used = np.where(refit[..., None], keep, valid)
+        lines = _fit_lines(und, used.astype(np.float64))
+        # a side whose points scatter about their line is not one clean edge (profiles reaching
+        # into the neighbouring cells): its corners would be off by more than the fit suggests
+        d = np.einsum("tsnk,tsk->tsn", und, lines[..., :2]) + lines[..., 2:3]
+        line_rms = np.sqrt(np.sum(np.where(used, d * d, 0.0), axis=2) / np.maximum(used.sum(axis=2), 1))
+        cell_px = np.mean(length, axis=2) / (2.0 * self.half_cells)                # (T, 4) across each side
+        ok &= np.all(line_rms <= self.max_line_rms_cells * cell_px, axis=1)
         a, b = lines[:, self.prev], lines                                   # corner k: sides k-1, k
         x = np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
                       a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
@@ -175,8 +184,7 @@ class EdgeRefiner:
         rays = np.concatenate([pin, np.ones((T, 4, 1))], axis=-1).reshape(-1, 3) @ self.Kinv.T
         out = self.calib.project_px(rays).reshape(T, 4, 2)
         cells_f, min_px, max_px = self.max_shift
-        cell_px = np.mean(length, axis=(1, 2)) / (2.0 * self.half_cells)
-        limit = np.clip(cells_f * cell_px, min_px, max_px)
+        limit = np.clip(cells_f * np.mean(cell_px, axis=1), min_px, max_px)
         ok &= np.all(np.isfinite(out), axis=(1, 2))
         moved = np.nan_to_num(out, nan=1e9, posinf=1e9, neginf=1e9) - c
         ok &= np.max(np.sum(moved * moved, axis=2), axis=1) <= limit**2
