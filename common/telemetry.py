@@ -108,6 +108,7 @@ UAV_SERIES_A_X = "uav/series/target_motion/a_x"  # measured, forecast_first, for
 UAV_SERIES_OMEGA_Z = "uav/series/target_motion/omega_z"  # measured, forecast_first, forecast_1s (rad/s)
 UAV_SERIES_MPC_TIME = "uav/series/mpc/solve_ms"
 UAV_SERIES_MPC_QP = "uav/series/mpc/qp"  # iterations
+UAV_SERIES_MPC_DISTURBANCE = "uav/series/mpc/disturbance_m_s2"  # x, y, z: offset-free estimate d in N (when on)
 UAV_SERIES_ESTIMATOR = "uav/series/estimator"  # pos_std_m/{x,y,z}, att_std_deg/{roll,pitch,yaw}
 UAV_SERIES_LINK = "uav/series/link_age_s"  # <input name>: age of its newest sample (s)
 UAV_MODE = "uav/mode"  # StateChange: nominal / degraded / failsafe (and others)
@@ -599,6 +600,7 @@ def build_blueprint(ugv_ids: Sequence[str] = (DEFAULT_UGV_ID,), window_s: float 
         plot("UGV wheels, v_x (m/s)", odometry + [f"{SIM_SERIES_UGV}/v_x_m_s"]),
         plot("MPC step (ms)", [UAV_SERIES_MPC_TIME]),
         plot("OSQP iterations", [f"{UAV_SERIES_MPC_QP}/**"]),
+        plot("unmodelled acceleration d_N (m/s²)", [f"{UAV_SERIES_MPC_DISTURBANCE}/**"]),
         plot("estimator σ position (m)", [f"{UAV_SERIES_ESTIMATOR}/pos_std_m/**"]),
         plot("estimator σ attitude (deg)", [f"{UAV_SERIES_ESTIMATOR}/att_std_deg/**"]),
         plot("input ages (s)", [f"{UAV_SERIES_LINK}/**"]),

@@ -484,7 +484,8 @@ class UAVAgent:
                 self.tele.reference(now, p_ref)
                 self.tele.plan(now, sol.x)
                 self.tele.mpc(now, float(sol.timing_ms.get("total", 0.0)), int(sol.iterations),
-                              str(sol.osqp_status), str(sol.status))
+                              str(sol.osqp_status), str(sol.status),
+                              cmd.info.get("disturbance_N_m_s2") if cmd is not None else None)
         pred = getattr(ctrl, "predictor", None)
         hist = self.pipeline.ugv_history(now)
         if pred is not None and hist and now >= r.forecast:

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -358,7 +358,10 @@ class UAVTelemetry:
 
     # -- MPC, links, mode ------------------------------------------------------------------
 
-    def mpc(self, stamp_s: float, solve_ms: float, iterations: int, osqp_status: str, status: str = "ok") -> None:
+    def mpc(self, stamp_s: float, solve_ms: float, iterations: int, osqp_status: str, status: str = "ok",
+            disturbance_N_m_s2: Sequence[float] | None = None) -> None:
+        """One MPC step: its time (ms), OSQP iterations and status, the controller's status and, with
+        offset-free tracking on, the disturbance estimate d (3,) in N (m/s^2)."""
         t = self.tele
         if not t.enabled:
             return
@@ -369,10 +372,10 @@ class UAVTelemetry:
                 text_event(t, T.UAV_LOG, stamp_s, f"MPC: status {status}, OSQP {osqp_status}", level)
             t.enqueue("uav.mpc_status", stamp_s, _log_state, T.UAV_MPC_STATUS, status)
             self._status = status
-        t.submit("uav.mpc", "series", stamp_s, log_scalars, [
-            (T.UAV_SERIES_MPC_TIME, float(solve_ms)),
-            (f"{T.UAV_SERIES_MPC_QP}/iterations", float(iterations)),
-        ])
+        scalars = [(T.UAV_SERIES_MPC_TIME, float(solve_ms)), (f"{T.UAV_SERIES_MPC_QP}/iterations", float(iterations))]
+        if disturbance_N_m_s2 is not None:
+            scalars += [(f"{T.UAV_SERIES_MPC_DISTURBANCE}/{axis}", float(v)) for axis, v in zip("xyz", disturbance_N_m_s2)]
+        t.submit("uav.mpc", "series", stamp_s, log_scalars, scalars)
 
     def link_ages(self, stamp_s: float, ages_s: Mapping[str, float]) -> None:
         t = self.tele

@@ -113,7 +113,8 @@ def run_uav(tele: Telemetry, duration_s: float, rate_hz: float, t0: float, pace:
         uav.target_motion(s, v_x, a_x + rng.normal(0, 0.05), w + rng.normal(0, 0.01), fa, fw, DT_MPC)
         status = "solved" if k % 97 else "solved_inaccurate"
         ctrl = "fallback_shift" if k % 250 < 3 and k else "ok"  # a short run of QP failures now and then
-        uav.mpc(s, 0.6 + 0.2 * rng.random() + (1.0 if k % 50 == 0 else 0.0), 8 + int(6 * rng.random()), status, ctrl)
+        uav.mpc(s, 0.6 + 0.2 * rng.random() + (1.0 if k % 50 == 0 else 0.0), 8 + int(6 * rng.random()), status, ctrl,
+                (-0.3 * (1.0 - math.exp(-t / 3.0)), 0.05 * math.sin(t), 0.0))  # drag-like, as offset-free sees it
         uav.link_ages(s, {"camera": 0.02 + 0.01 * rng.random(), "ugv_motion": 0.01 + 0.02 * rng.random(),
                           "attitude": 0.004})
         mode = "nominal"

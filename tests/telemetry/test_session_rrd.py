@@ -54,6 +54,7 @@ def test_expected_entities_and_component_types(session, read_rrd):
         f"{T.UAV_SERIES_OMEGA_Z}/measured": "Scalars:scalars",
         T.UAV_SERIES_MPC_TIME: "Scalars:scalars",
         f"{T.UAV_SERIES_MPC_QP}/iterations": "Scalars:scalars",
+        f"{T.UAV_SERIES_MPC_DISTURBANCE}/x": "Scalars:scalars",
         f"{T.UAV_SERIES_ESTIMATOR}/att_std_deg/yaw": "Scalars:scalars",
         f"{T.UAV_SERIES_LINK}/ugv_motion": "Scalars:scalars",
         T.UAV_MODE: "StateChange:state",
