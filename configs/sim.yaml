@@ -82,7 +82,8 @@ render:                         # simulated camera (sim/render); schema sim/conf
                                 # one sample of a pixel-sized level blurred the print ~1.7x more than a pixel's area
                                 # does (4-5 m: edge fits failed, positions off by up to 55 cm; tests/perception/
                                 # test_rendered_accuracy.py)
-    ugv_supersample_max_px: 40000  # ... while the UGV's box is <= 40000 px (~1 m and farther): cost ~ 4 x the box
+    ugv_supersample_min_footprint_m: 0.01  # ... where a pixel covers >= 1 cm of the print (~2.4 m and farther here):
+                                # nearer, the cells span >= 6 px and the extra blur is lost in the PSF; cost ~4x the box
   ground:                       # plane z = 0 of W: seamless procedural tile (fractal noise, 2 materials, grain, seams)
     tile_px: 2048               # 20.48 m tile at 1 cm
     m_per_px: 0.01

@@ -214,9 +214,11 @@ class OpticsConfig(_FiniteModel):
         2, ge=1, le=4, description="the UGV (and its print) is sampled on an S x S grid of sub-pixels, each at "
         "the mip level of its own footprint, and box-averaged to the pixel: the pixel integrates over its "
         "area as a sensor does, instead of one bilinear sample of a level as coarse as the pixel (1 = off)")
-    ugv_supersample_max_px: int = Field(
-        40000, ge=0, le=10_000_000, description="... while the UGV's box in the image is at most this many px "
-        "(the cost grows with S^2 x the box; a UGV that large is near, its cells many px wide)")
+    ugv_supersample_min_footprint_m: float = Field(
+        0.01, ge=0.0, le=10.0, allow_inf_nan=False,
+        description="... where a pixel covers at least this much of the print (m, the median over the UGV): "
+        "nearer, a tag's cells span many px and the coarser sampling's extra blur (~0.2 px) is lost in "
+        "the PSF, while the cost (S^2 x the UGV's box) grows")
 
 
 class GroundConfig(_FiniteModel):

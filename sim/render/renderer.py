@@ -396,8 +396,9 @@ class CameraRenderer:
         x0, y0, x1, y1 = rect
         info.ugv_rect = rect
         optics = self.cfg.optics
-        ss = optics.ugv_supersample if (x1 - x0) * (y1 - y0) <= optics.ugv_supersample_max_px else 1
-        fp_u = float(np.median(fp[inside])) / ss
+        fp_u = float(np.median(fp[inside]))
+        ss = optics.ugv_supersample if fp_u >= optics.ugv_supersample_min_footprint_m else 1
+        fp_u /= ss
         Lu = round(math.log2(max(fp_u / ugv.m_per_px, 1e-6)) + self.cfg.optics.mip_bias)
         Lu = int(np.clip(Lu, 0, len(ugv.levels) - 1))
         info.ugv_level = Lu

@@ -156,11 +156,11 @@ def test_deterministic_for_a_seed(calib):
     assert 60 < a.mean() < 170 and a.std() > 10  # textured ground of realistic contrast
 
 
-def _supersampled(calib, ss: int, max_px: int = 10**7) -> CameraRenderer:
+def _supersampled(calib, ss: int, min_footprint_m: float = 0.0) -> CameraRenderer:
     K, dist, size = calib
     base = RenderConfig().ideal()
     cfg = base.model_copy(update={"optics": base.optics.model_copy(
-        update={"ugv_supersample": ss, "ugv_supersample_max_px": max_px})})
+        update={"ugv_supersample": ss, "ugv_supersample_min_footprint_m": min_footprint_m})})
     return CameraRenderer(K, dist, size, cfg, np.random.default_rng(0), bundle=synthetic_bundle()[0])
 
 
@@ -168,7 +168,8 @@ def _supersampled(calib, ss: int, max_px: int = 10**7) -> CameraRenderer:
 def test_the_print_is_integrated_over_each_pixel(calib, height_m):
     """``optics.ugv_supersample``: 2 x 2 sub-pixels, each at its own footprint's mip level, averaged,
     come 3-4x closer to the pixel's area integral (approximated by 4 x 4) than one bilinear sample of
-    a pixel-sized level; over ``ugv_supersample_max_px`` the UGV is sampled once per pixel."""
+    a pixel-sized level; where a pixel covers less of the print than ``ugv_supersample_min_footprint_m``
+    the UGV is sampled once per pixel."""
     R = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
     world = RenderWorld(t_s=0.0, R_W_C=R, p_C_in_W=np.array([0.013, 0.021, height_m]), p_N_in_W=np.zeros(3),
                         yaw_N_rad=0.3)
@@ -181,5 +182,6 @@ def test_the_print_is_integrated_over_each_pixel(calib, height_m):
     x0, y0, x1, y1 = rect
     err = {ss: float(np.abs(imgs[ss] - imgs[4])[y0:y1, x0:x1].mean()) for ss in (1, 2)}
     assert err[2] < 0.4 * err[1], err
-    capped = _supersampled(calib, 2, max_px=(x1 - x0) * (y1 - y0) - 1)
-    assert np.array_equal(capped.render(world), imgs[1].astype(np.uint8))
+    fp_m = height_m / calib[0][0, 0]  # ~ a pixel's footprint at the nadir
+    assert np.array_equal(_supersampled(calib, 2, min_footprint_m=2.0 * fp_m).render(world), imgs[1].astype(np.uint8))
+    assert np.array_equal(_supersampled(calib, 2, min_footprint_m=0.5 * fp_m).render(world), imgs[2].astype(np.uint8))
