@@ -20,7 +20,8 @@
    the reprojection error in the image the corners were measured in;
 5. checks, each counted by reason: only tags under ``min_tag_side_px`` ('too_small'), too few corners, PnP failure, any corner behind the camera,
    the bundle seen from behind, range outside [range_min_m, range_max_m], RMS reprojection error
-   above the threshold, a singular covariance.
+   above the threshold (after one refit over the edge-refined tags alone, ``estimate_pose``), a
+   singular covariance.
 
 Covariance (``BundlePose.cov``, 6 x 6, [dphi, dp] in C, R_C_N_true = Exp(dphi) R_C_N,
 p_N_in_C_true = p_N_in_C + dp): Gauss-Newton, sigma^2 (J^T J)^-1 with J the Jacobian of the
@@ -166,10 +167,15 @@ class BundleDetector:
         c = self.cfg.detector.first_pass_thresh_constant
         self._aruco_first = (None if w is None else
                              [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids, w, c) for ids in self._level_ids])
-        # a region's passes, per level: the first pass's window and constant (when set), then every window
-        self._roi_passes = [[(a, a.getDetectorParameters()) for a in (
-            ([_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids, w, c)] if w is not None else [])
-            + [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids)])] for ids in self._level_ids]
+
+        def region_passes(ids: list[int]) -> list:
+            """A region's detectors (with their parameters, set per region): the first pass's window
+            and constant (when set), then every window."""
+            first = [_make_aruco(self.cfg.detector, bundle.aruco_dictionary, ids, w, c)] if w is not None else []
+            return [(a, a.getDetectorParameters()) for a in first + [_make_aruco(self.cfg.detector,
+                                                                                  bundle.aruco_dictionary, ids)]]
+
+        self._roi_passes = [region_passes(ids) for ids in self._level_ids]
         self._Kinv = np.linalg.inv(calib.K)
         self._lm_criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, self.pose_cfg.lm_max_iterations, 1e-10)
         dc = self.cfg.detector
@@ -330,9 +336,10 @@ class BundleDetector:
                         found: dict[int, np.ndarray], rescale: bool = True) -> bool:
         """Detect ``tag_id`` in the region around its expected corners (``corners_px``, quiet-zone
         corners ``quiet_px``; distorted px), scaled so the tag spans ``nested_roi_side_px`` (unless
-        ``rescale`` is False: full resolution, for tracking), with a detector that takes only
-        candidates of about that size (in a small image the full-frame perimeter floor would let
-        every data cell around in as a candidate: ~1 ms instead of ~0.2)."""
+        ``rescale`` is False: full resolution, for tracking, where the first pass's window and
+        constant are tried first), with a detector that takes only candidates of about that size
+        (in a small image the full-frame perimeter floor would let every data cell around in as a
+        candidate: ~1 ms instead of ~0.2)."""
         import cv2
 
         dc = self.cfg.detector
