@@ -162,7 +162,7 @@ class EdgeRefiner:
         ok &= np.all(n_valid >= 3, axis=1)
         lines = _fit_lines(und, valid.astype(np.float64))
         # once more without the points off by more than 3 (robust) standard deviations
-        d = np.abs(np.einsum("tsnk,tsk->tsn", und, lines[..., :2]) + lines[..., 2:3])
+        d = np.abs(_line_distances(und, lines))
         d_sorted = np.sort(np.where(valid, d, np.inf), axis=2)
         med = np.take_along_axis(d_sorted, np.maximum((n_valid - 1) // 2, 0)[..., None], axis=2)[..., 0]
         keep = valid & (d <= np.maximum(0.05, 3.0 * 1.4826 * np.where(n_valid > 0, med, 0.0))[..., None])
@@ -171,7 +171,7 @@ class EdgeRefiner:
         lines = _fit_lines(und, used.astype(np.float64))
         # a side whose points scatter about their line is not one clean edge (profiles reaching
         # into the neighbouring cells): its corners would be off by more than the fit suggests
-        d = np.einsum("tsnk,tsk->tsn", und, lines[..., :2]) + lines[..., 2:3]
+        d = _line_distances(und, lines)
         line_rms = np.sqrt(np.sum(np.where(used, d * d, 0.0), axis=2) / np.maximum(used.sum(axis=2), 1))
         cell_px = np.mean(length, axis=2) / (2.0 * self.half_cells)                # (T, 4) across each side
         ok &= np.all(line_rms <= self.max_line_rms_cells * cell_px, axis=1)
@@ -189,6 +189,11 @@ class EdgeRefiner:
         moved = np.nan_to_num(out, nan=1e9, posinf=1e9, neginf=1e9) - c
         ok &= np.max(np.sum(moved * moved, axis=2), axis=1) <= limit**2
         return np.where(ok[:, None, None], out, c), ok
+
+
+def _line_distances(pts: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """Signed distances (T, 4, n) of points pts (T, 4, n, 2) from their side's line (T, 4, 3)."""
+    return np.einsum("tsnk,tsk->tsn", pts, lines[..., :2]) + lines[..., 2:3]
 
 
 def _fit_lines(pts: np.ndarray, w: np.ndarray) -> np.ndarray:
