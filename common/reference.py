@@ -18,6 +18,14 @@ from common.config import StrictModel
 FIGURE8_SCALES_M = {"small": 1.0, "medium": 2.0, "large": 3.0}
 
 
+def _columns(x, y, z) -> np.ndarray:
+    """(K, 3) with columns x, y, z ((K,) arrays or scalars): np.stack(axis=1)'s array, built
+    without its per-call overhead (the controllers sample a horizon every step)."""
+    out = np.empty((np.shape(x)[0], 3))
+    out[:, 0], out[:, 1], out[:, 2] = x, y, z
+    return out
+
+
 class Reference(Protocol):
     def sample(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (K, 3) and velocities (K, 3) at times t_s (K,)."""
@@ -37,9 +45,8 @@ class CircleReference:
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         a = self.phase_rad + self.rate_rad_s * t
         r, w = self.radius_m, self.rate_rad_s
-        p = np.stack([r * np.cos(a), r * np.sin(a), np.full_like(a, self.height_m)], axis=1)
-        v = np.stack([-r * w * np.sin(a), r * w * np.cos(a), np.zeros_like(a)], axis=1)
-        return p, v
+        ca, sa = np.cos(a), np.sin(a)
+        return _columns(r * ca, r * sa, self.height_m), _columns(-r * w * sa, r * w * ca, 0.0)
 
 
 @dataclass(frozen=True)
@@ -76,7 +83,7 @@ class Figure8Reference:
             x, dx = k * A * s, dk * A * s + k * dx
             z = z + self.dz_frac * A * np.sin(2 * w * t)
             dz = self.dz_frac * A * 2 * w * np.cos(2 * w * t)
-        return np.stack([x, y, z], axis=1), np.stack([dx, dy, dz], axis=1)
+        return _columns(x, y, z), _columns(dx, dy, dz)
 
 
 # ------------------------------------------------------------------ config specs

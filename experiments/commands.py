@@ -22,6 +22,7 @@ BENCH_SECTIONS = ("ipopt", "predictor", "ugv_link", "tag_detect", "render", "est
 bench_steps = bounded(int, 2000, 10_000_000, name="integer in [2000, 10000000]")
 bench_samples = bounded(int, 10, 10_000_000, name="integer in [10, 10000000]")
 tags_steps = bounded(int, 100, 10_000_000, name="integer in [100, 10000000]")
+tags_repeats = bounded(int, 1, 20, name="integer in [1, 20]")
 ipopt_steps = bounded(int, 1, 100_000, name="integer in [1, 100000]")
 
 
@@ -91,6 +92,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="timed samples of tag_detect, render and estimator (count >= 10, default: 1000)")
     bench.add_argument("--tags-steps", type=tags_steps, default=3000, metavar="N",
                        help="controller steps of the tags closed loop behind uav_loop (count >= 100, default: 3000 = 30 s)")
+    bench.add_argument("--tags-repeats", type=tags_repeats, default=3, metavar="N",
+                       help="runs of that closed loop; its real-time factor is the fastest run's (count in [1, 20], default: 3)")
     bench.add_argument("--skip", type=_bench_sections, default=[], metavar="S[,S...]",
                        help=f"sections to skip, comma-separated from {','.join(BENCH_SECTIONS)} (default: none)")
     bench.add_argument("--vehicle", type=config_file, default="vehicle.yaml", metavar="FILE",

@@ -43,6 +43,7 @@ import numpy as np
 from common.camera import Camera
 from common.config import VehicleConfig
 from common.interfaces import Command, Controller, Observation
+from common.mathutil import norm
 from common.model import IX_P, IX_Q, IX_THETA, IX_UI, IX_V, IX_VI, NX, ModelParams
 from common.reference import Reference
 from sim.config import SimConfig
@@ -75,7 +76,8 @@ class TrialResult:
     ``ugv_omega_z`` (K,); ``encoder_ticks`` (M, 3) [stamp_s, left, right]. ``speed`` is |v| and
     ``accel`` |dv/dt| over the preceding period, UAV in W (m/s, m/s^2).
     timing: controller_ms_p50/p99/max (the pipeline's step), plant_ms_mean/p50 (plants + sensors
-    per period), wall_s. counters: the pipeline's (``PipelineCounters``).
+    per period), wall_s; setup_s (building the controller, pipeline, world and sensors: the renderer's
+    textures) and loop_s (the steps and the metrics) of it. counters: the pipeline's (``PipelineCounters``).
     """
 
     scenario: str
@@ -99,7 +101,7 @@ def _as_controller(obj: Union[Controller, ControllerFactory], reference: Referen
 
 def _finite_command(cmd: Command) -> bool:
     return bool(
-        math.isfinite(cmd.thrust_m_s2) and np.all(np.isfinite(cmd.omega_B)) and math.isfinite(cmd.gimbal_rate)
+        math.isfinite(cmd.thrust_m_s2) and bool(np.isfinite(cmd.omega_B).all()) and math.isfinite(cmd.gimbal_rate)
     )
 
 
@@ -247,8 +249,8 @@ class TrialRecorder:
         S, qs, us, x = self.S, world.quad.state, world.ugv.state, truth.x
         S["p_B_in_N"][k], S["v_B_in_N"][k], S["q_N_B"][k] = x[IX_P], x[IX_V], x[IX_Q]
         S["u_I"][k], S["v_I"][k], S["visible"][k], S["gimbal_angle"][k] = x[IX_UI], x[IX_VI], truth.visible, x[IX_THETA]
-        S["speed"][k] = float(np.linalg.norm(qs.v_B_in_W))
-        S["accel"][k] = float(np.linalg.norm(qs.v_B_in_W - self._v_prev) / self.period_s) if k else 0.0
+        S["speed"][k] = norm(qs.v_B_in_W)
+        S["accel"][k] = norm(qs.v_B_in_W - self._v_prev) / self.period_s if k else 0.0
         S["horizontal_distance"][k] = truth.horizontal_distance_m
         self._v_prev = qs.v_B_in_W
         if self.record:
@@ -324,6 +326,7 @@ def run_trial(
     exit_status = TrialExit.COMPLETED
 
     pipeline.reset(0.0)
+    loop0 = time.perf_counter()
     k = 0
     for k in range(K):
         t = t_arr[k]
@@ -382,6 +385,8 @@ def run_trial(
         "plant_ms_mean": float(np.mean(plant_ms)) if plant_ms else math.nan,
         "plant_ms_p50": _pct(plant_ms, 50),
         "wall_s": time.perf_counter() - wall0,
+        "setup_s": loop0 - wall0,
+        "loop_s": time.perf_counter() - loop0,
     }
     if sensors.render_ms:
         timing["render_ms_p50"] = _pct(sensors.render_ms, 50)

@@ -47,6 +47,7 @@ import numpy as np
 from rotorpy.vehicles.multirotor import Multirotor
 
 from common.config import GRAVITY_M_S2, QuadrotorConfig
+from common.mathutil import clip, norm
 from common.rotations import quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
 from sim.config import QuadrotorPlantConfig
 
@@ -196,13 +197,13 @@ class QuadrotorPlant:
         """The flight controller's envelope: T in [0, T_max] (m/s^2), |Omega_i| <= body_rate_max."""
         w_max = self.quad.body_rate_max_rad_s
         T = min(max(float(thrust_m_s2), 0.0), self.thrust_max_m_s2)
-        w = np.clip(np.asarray(omega_B, dtype=float).reshape(3), -w_max, w_max)
+        w = clip(np.asarray(omega_B, dtype=float).reshape(3), -w_max, w_max)
         return T, w
 
     def step(self, thrust_m_s2: float, omega_B: np.ndarray, dt_s: float) -> QuadrotorState:
         """Advance dt_s (s) holding the saturated (T m/s^2, Omega_B rad/s) command."""
         T, w = self.saturate(thrust_m_s2, omega_B)
-        if not (math.isfinite(T) and np.all(np.isfinite(w))):
+        if not (math.isfinite(T) and np.isfinite(w).all()):
             T, w = self.hover_thrust_m_s2, np.zeros(3)
         self.last_command = (T, w)
         control = {"cmd_thrust": T * self.quad.mass_kg, "cmd_w": w}
@@ -230,15 +231,15 @@ class QuadrotorPlant:
         for _ in range(substeps):
             if cmd is None or ig.rate_loop_per_substep:
                 st = state if cmd is None else Multirotor._unpack_state(s)
-                cmd = np.clip(veh.get_cmd_motor_speeds(st, control), veh.rotor_speed_min, veh.rotor_speed_max)
+                cmd = clip(veh.get_cmd_motor_speeds(st, control), veh.rotor_speed_min, veh.rotor_speed_max)
             k1 = f(0.0, s, cmd)
             k2 = f(0.0, s + 0.5 * h * k1, cmd)
             k3 = f(0.0, s + 0.5 * h * k2, cmd)
             k4 = f(0.0, s + h * k3, cmd)
             s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            s[6:10] /= np.linalg.norm(s[6:10])
+            s[6:10] /= norm(s[6:10])
         out = Multirotor._unpack_state(s)
-        out["rotor_speeds"] = np.clip(out["rotor_speeds"], veh.rotor_speed_min, veh.rotor_speed_max)
+        out["rotor_speeds"] = clip(out["rotor_speeds"], veh.rotor_speed_min, veh.rotor_speed_max)
         return out
 
 

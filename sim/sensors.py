@@ -32,6 +32,7 @@ import numpy as np
 from common.camera import Camera, project_point
 from common.config import VehicleConfig
 from common.interfaces import UGVMotion
+from common.mathutil import norm
 from common.model import IX_P, IX_Q, IX_THETA, IX_UI, IX_V, IX_VI, NX, ModelParams, target_in_camera_np
 from common.rotations import quat_conj, quat_from_axis_angle, quat_from_yaw, quat_mul, rot_z
 from sim.config import SimConfig
@@ -65,7 +66,7 @@ def relative_state(
     w = ugv.omega_z  # Omega_N x p with Omega_N = [0, 0, w]
     v = R_N_W @ (np.asarray(v_B_in_W, dtype=float) - ugv.v_N_in_W) - np.array([-w * p[1], w * p[0], 0.0])
     q = quat_mul(quat_conj(quat_from_yaw(ugv.yaw_rad)), np.asarray(q_W_B, dtype=float))
-    q = q / np.linalg.norm(q)
+    q = q / norm(q)
     if q[0] < 0.0:
         q = -q
     x = np.zeros(NX)
@@ -251,10 +252,10 @@ class AutopilotSensor:
     def sample(self, t_s: float, q_W_B: np.ndarray, omega_B: np.ndarray, gimbal_angle_rad: float):
         n = self.rng.standard_normal(7)
         dtheta = self.cfg.attitude_sigma_rad * n[0:3]
-        ang = float(np.linalg.norm(dtheta))
+        ang = norm(dtheta)
         q = np.asarray(q_W_B, dtype=float)
         q = q if ang == 0.0 else quat_mul(q, quat_from_axis_angle(dtheta, ang))
         w = np.asarray(omega_B, dtype=float) + self.cfg.rate_sigma_rad_s * n[3:6]
-        att = self._att.push((t_s, q / np.linalg.norm(q), w))
+        att = self._att.push((t_s, q / norm(q), w))
         gim = self._gim.push((t_s, float(gimbal_angle_rad) + self.gimbal_sigma_rad * n[6]))
         return att, gim

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from common.mathutil import clamp, cross3
 from sim.config import RenderConfig
 from sim.render.blur import line_blur
 from sim.render.lens import check_calibration, coarse_rays, distort, pixel_rays
@@ -200,7 +201,7 @@ class CameraRenderer:
         if T <= 0.0:
             return 0.0, 0.0
         p = R_C_W @ (P - world.p_C_in_W)
-        pdot = R_C_W @ (v_P - world.v_C_in_W) - np.cross(world.omega_C_in_C, p)
+        pdot = R_C_W @ (v_P - world.v_C_in_W) - cross3(world.omega_C_in_C, p)
         a, b = p - 0.5 * T * pdot, p + 0.5 * T * pdot
         if min(a[2], b[2]) < 0.05 * max(p[2], 1e-3) or p[2] <= 0.0:
             return 0.0, 0.0
@@ -286,7 +287,7 @@ class CameraRenderer:
             fp_g = float(np.partition(v, k30)[k30]) * self._ds  # 30th percentile
         else:
             fp_g = sg * 2 ** (len(g_levels) - 1)
-        Lg = int(np.clip(round(math.log2(max(fp_g / sg, 1e-6)) + cfg.optics.mip_bias), 0, len(g_levels) - 1))
+        Lg = clamp(round(math.log2(max(fp_g / sg, 1e-6)) + cfg.optics.mip_bias), 0, len(g_levels) - 1)
         Lf = min(Lg + _FAR_LEVELS, len(g_levels) - 1)
         info.ground_level = Lg
         r0, r1 = _FAR_ALIAS_RATIO
@@ -400,7 +401,7 @@ class CameraRenderer:
         ss = optics.ugv_supersample if fp_u >= optics.ugv_supersample_min_footprint_m else 1
         fp_u /= ss
         Lu = round(math.log2(max(fp_u / ugv.m_per_px, 1e-6)) + self.cfg.optics.mip_bias)
-        Lu = int(np.clip(Lu, 0, len(ugv.levels) - 1))
+        Lu = clamp(Lu, 0, len(ugv.levels) - 1)
         info.ugv_level = Lu
         cy_, sy_ = math.cos(world.yaw_N_rad), math.sin(world.yaw_N_rad)
         px, py = world.p_N_in_W[0], world.p_N_in_W[1]

@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.mathutil import cross3, norm
 from common.rotations import R_C_B, quat_to_rot
 
 
 def _vec3(name: str, v) -> np.ndarray:
     a = np.asarray(v, dtype=float).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
+    if a.shape != (3,) or not np.isfinite(a).all():
         raise ValueError(f"{name} must be a finite 3-vector, got {v!r}")
     return a
 
@@ -65,7 +66,8 @@ class RenderWorld:
 def camera_pose_in_W(p_B_in_W, q_W_B, gimbal_angle_rad: float, p_C_in_B) -> tuple[np.ndarray, np.ndarray]:
     """(R_W_C (3, 3), p_C_in_W (3,) m) of the camera from the UAV's pose (q_W_B wxyz) and the
     gimbal angle (rad): R_W_C = R_W_B R_C_B(theta)^T, p_C_in_W = p_B_in_W + R_W_B p_C_in_B."""
-    R_W_B = quat_to_rot(np.asarray(q_W_B, dtype=float) / np.linalg.norm(q_W_B))
+    q = np.asarray(q_W_B, dtype=float)
+    R_W_B = quat_to_rot(q / norm(q))
     R_W_C = R_W_B @ R_C_B(float(gimbal_angle_rad)).T
     return R_W_C, np.asarray(p_B_in_W, dtype=float) + R_W_B @ np.asarray(p_C_in_B, dtype=float)
 
@@ -74,9 +76,10 @@ def camera_velocity(v_B_in_W, omega_B, q_W_B, gimbal_angle_rad: float, gimbal_ra
     """(v_C_in_W (3,) m/s, omega_C_in_C (3,) rad/s) of the camera from the UAV's velocity in W,
     its body rates omega_B (in B, rad/s) and the gimbal rate (rad/s). The gimbal turns C about
     its own x axis: omega_C = R_C_B(theta) omega_B + [theta_dot, 0, 0]."""
-    R_W_B = quat_to_rot(np.asarray(q_W_B, dtype=float) / np.linalg.norm(q_W_B))
+    q = np.asarray(q_W_B, dtype=float)
+    R_W_B = quat_to_rot(q / norm(q))
     w = np.asarray(omega_B, dtype=float)
-    v_C = np.asarray(v_B_in_W, dtype=float) + R_W_B @ np.cross(w, np.asarray(p_C_in_B, dtype=float))
+    v_C = np.asarray(v_B_in_W, dtype=float) + R_W_B @ cross3(w, np.asarray(p_C_in_B, dtype=float))
     omega_C = R_C_B(float(gimbal_angle_rad)) @ w + np.array([float(gimbal_rate_rad_s), 0.0, 0.0])
     return v_C, omega_C
 

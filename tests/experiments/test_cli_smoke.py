@@ -125,7 +125,7 @@ def test_sim_fly_prints_summary_and_writes_plot(tmp_path):
 
 def test_bench_json_has_the_figures():
     r = copa("bench", "--json", "--steps", "2000", "--ipopt-steps", "3", "--skip", "ugv_link", "--samples", "20",
-             "--tags-steps", "200", timeout=400)
+             "--tags-steps", "200", "--tags-repeats", "2", timeout=400)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     for key in ("mpc_step_ms", "ipopt_step_ms", "tag_detect_ms", "render_ms", "estimator_ms", "uav_loop_ms",
@@ -134,8 +134,14 @@ def test_bench_json_has_the_figures():
     assert out["mpc_step_ms"]["n"] >= 2000
     assert out["tag_detect_ms"]["n"] == out["render_ms"]["n"] == out["estimator_ms"]["n"] == 20
     assert out["tag_detect_frame"]["size_px"] == [640, 480] and 27 in out["tag_detect_frame"]["tags_found"]
-    assert out["uav_loop_ms"]["n"] == 200 and out["uav_frame_ms"]["n"] >= 50  # 2 s of frames at 30 Hz
-    assert out["sim_realtime_factor"] > 0 and out["sim_realtime_factor_tags"] > 0
+    assert out["uav_loop_ms"]["n"] == 400 and out["uav_frame_ms"]["n"] >= 100  # 2 runs, 2 s of frames at 30 Hz
+    runs = out["sim_realtime_factor_tags_runs"]
+    assert len(runs) == 2 and all(r["outcome"] == "success" and r["setup_s"] > 0 for r in runs)
+    # the figure is the fastest run's loop; with its setup the same run is slower
+    assert out["sim_realtime_factor_tags"] == max(r["realtime_factor"] for r in runs)
+    assert all(0 < r["realtime_factor_with_setup"] < r["realtime_factor"] for r in runs)
+    assert out["sim_realtime_factor"] > 0
+    assert out["machine"]["reference_loop_ms_start"] > 0 and out["machine"]["reference_loop_ms_end"] > 0
     assert out["closed_loop_tags_outcome"] == "success"
     assert out["predictor_ms"]["p50"] > 0
 

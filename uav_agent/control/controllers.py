@@ -27,6 +27,7 @@ import numpy as np
 
 from common.config import VehicleConfig, load_vehicle
 from common.interfaces import Command, Observation, UGVMotion
+from common.mathutil import clamp, clip, norm
 from common.model import IX_Q, IX_THETA, IX_UI, IX_VI, NX, consistent_image_state, ugv_speed_sequence
 from common.reference import Reference
 from common.rotations import yaw_of_quat
@@ -64,7 +65,7 @@ def ugv_speed_horizon(history: Sequence[UGVMotion], t_s: float, psi: np.ndarray,
     last = history[-1]
     age = min(max(float(t_s) - last.stamp_s, 0.0), max_extrapolation_s)
     v = ugv_speed_sequence(last.v_x + last.a_x * age, psi[:, 0], dt_s)
-    return np.clip(v, -speed_max_m_s, speed_max_m_s)
+    return clip(v, -speed_max_m_s, speed_max_m_s)
 
 
 def face_target_yaw(p_B_in_N_xy: np.ndarray, yaw0: float, min_distance_m: float) -> np.ndarray:
@@ -188,15 +189,15 @@ class MPCController:
         if x0.shape != (NX,):
             raise ValueError(f"x_rel must have shape ({NX},), got {x0.shape}")
         q = x0[IX_Q]
-        nq = np.linalg.norm(q)
-        x0[IX_Q] = q / nq if np.isfinite(nq) and nq > 1e-9 else np.array([1.0, 0.0, 0.0, 0.0])
+        nq = norm(q)
+        x0[IX_Q] = q / nq if math.isfinite(nq) and nq > 1e-9 else np.array([1.0, 0.0, 0.0, 0.0])
         lo, hi = self._theta_range
         x0[IX_THETA] = min(max(x0[IX_THETA], lo), hi)
         if not obs.target_visible:
             x0 = consistent_image_state(x0, self.solver.params)
-        clip = self.cfg.image_clip_px
-        x0[IX_UI] = np.clip(x0[IX_UI], -clip, clip)
-        x0[IX_VI] = np.clip(x0[IX_VI], -clip, clip)
+        clip_px = self.cfg.image_clip_px
+        x0[IX_UI] = clamp(x0[IX_UI], -clip_px, clip_px)
+        x0[IX_VI] = clamp(x0[IX_VI], -clip_px, clip_px)
         return x0
 
     def reference_horizon(self, t_s: float, q_N_B: np.ndarray | None = None) -> np.ndarray:

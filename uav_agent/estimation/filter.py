@@ -65,6 +65,7 @@ from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from common.camera import project_point
 from common.config import VehicleConfig
+from common.mathutil import norm
 from common.model import IX_P, IX_Q, IX_THETA, IX_UI, IX_V, IX_VI, NP, NU, NX, ModelParams, target_in_camera_np
 from common.rotations import R_C_B as np_R_C_B
 from common.rotations import quat_to_rot, rot_to_quat, so3_log
@@ -242,13 +243,13 @@ class RelativeStateEstimator:
         stamp_s on (with ``attitude.use_measured_rates``)."""
         stamp_s = _as_float(stamp_s)
         q = _as_vector(q_W_B)
-        ok = math.isfinite(stamp_s) and q.shape == (4,) and bool(np.all(np.isfinite(q)))
-        n = float(np.linalg.norm(q)) if ok else 0.0
+        ok = math.isfinite(stamp_s) and q.shape == (4,) and bool(np.isfinite(q).all())
+        n = norm(q) if ok else 0.0
         ok = ok and 0.5 < n < 2.0
         omega = None
         if ok and omega_B is not None:
             w = _as_vector(omega_B)
-            if w.shape == (3,) and np.all(np.isfinite(w)) and np.all(np.abs(w) <= self.cfg.attitude.max_rate_rad_s):
+            if w.shape == (3,) and np.isfinite(w).all() and (np.abs(w) <= self.cfg.attitude.max_rate_rad_s).all():
                 omega = w.copy()
             else:
                 ok = False
@@ -436,7 +437,7 @@ class RelativeStateEstimator:
             p = np.array(psi, dtype=float).reshape(-1)
         except (TypeError, ValueError):
             u, p = np.zeros(0), np.zeros(0)
-        if u.shape == (NU,) and p.shape == (NP,) and np.all(np.isfinite(u)) and np.all(np.isfinite(p)):
+        if u.shape == (NU,) and p.shape == (NP,) and np.isfinite(u).all() and np.isfinite(p).all():
             self._last_u, self._last_psi = u, p
             return u, p
         self._counts["invalid_inputs"] += 1
@@ -683,7 +684,7 @@ class RelativeStateEstimator:
         p_C = target_in_camera_np(x, self.params)
         if p_C[2] > self._depth_min_m:
             uv = np.array(project_point(p_C, self.params.fx_px, self.params.fy_px))
-            if np.all(np.isfinite(uv)):
+            if np.isfinite(uv).all():
                 self._last_uv = uv
         x[IX_UI], x[IX_VI] = self._last_uv
         b = node.s[NX:].copy() if self.nb else np.zeros(3)
