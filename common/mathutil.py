@@ -1,4 +1,5 @@
-"""Small scalar helpers used in per-step loops (numpy's ufuncs cost microseconds on scalars)."""
+"""Small helpers used in per-step loops: numpy's values without its per-call overhead (its ufuncs and
+functions cost microseconds on scalars and 3- or 4-vectors)."""
 
 import math
 
