@@ -192,7 +192,7 @@ class MPCController:
         nq = norm(q)
         x0[IX_Q] = q / nq if math.isfinite(nq) and nq > 1e-9 else np.array([1.0, 0.0, 0.0, 0.0])
         lo, hi = self._theta_range
-        x0[IX_THETA] = min(max(x0[IX_THETA], lo), hi)
+        x0[IX_THETA] = clamp(x0[IX_THETA], lo, hi)
         if not obs.target_visible:
             x0 = consistent_image_state(x0, self.solver.params)
         clip_px = self.cfg.image_clip_px
